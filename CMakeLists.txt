@@ -1,0 +1,77 @@
+cmake_minimum_required(VERSION 3.16)
+project(gatedrccb VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Cross-spectral gated-RGB stereo depth estimation on a header-only C++ tensor/autodiff engine")
+
+# Top level: tests, examples and benchmarks on by default; as a subproject (add_subdirectory / FetchContent) off.
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(GATEDRCCB_TOP_LEVEL ON)
+else()
+  set(GATEDRCCB_TOP_LEVEL OFF)
+endif()
+
+option(GATEDRCCB_BUILD_TESTS "Build the doctest suites" ${GATEDRCCB_TOP_LEVEL})
+option(GATEDRCCB_BUILD_EXAMPLES "Build the gatedrccb command-line tool and examples" ${GATEDRCCB_TOP_LEVEL})
+option(GATEDRCCB_BUILD_BENCH "Build the benchmarks" ${GATEDRCCB_TOP_LEVEL})
+option(GATEDRCCB_USE_OPENMP "Use OpenMP threads (off: everything runs serially)" ON)
+option(GATEDRCCB_INSTALL "Generate the install and package-config rules" ${GATEDRCCB_TOP_LEVEL})
+option(GATEDRCCB_WERROR "Treat warnings as errors in tests, tools and benchmarks" OFF)
+option(GATEDRCCB_NATIVE "Compile tests, tools and benchmarks with -march=native" ${GATEDRCCB_TOP_LEVEL})
+
+if(GATEDRCCB_TOP_LEVEL AND NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH "${PROJECT_SOURCE_DIR}/cmake")
+include(GatedrccbDependencies)
+
+# ---- the header-only library ------------------------------------------------------------------------------------
+add_library(gatedrccb INTERFACE)
+add_library(gatedrccb::gatedrccb ALIAS gatedrccb)
+target_compile_features(gatedrccb INTERFACE cxx_std_17)
+target_include_directories(gatedrccb INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(gatedrccb INTERFACE Eigen3::Eigen)
+# Eigen's own threading would make GEMM results depend on the thread count (ARCHITECTURE.md).
+target_compile_definitions(gatedrccb INTERFACE EIGEN_DONT_PARALLELIZE)
+if(GATEDRCCB_USE_OPENMP)
+  target_link_libraries(gatedrccb INTERFACE OpenMP::OpenMP_CXX)
+  target_compile_definitions(gatedrccb INTERFACE GATEDRCCB_USE_OPENMP)
+endif()
+
+# Image/array/JSON I/O: a separate component so that the engine alone needs only Eigen.
+if(GATEDRCCB_WITH_IO)
+  add_library(gatedrccb_io INTERFACE)
+  add_library(gatedrccb::io ALIAS gatedrccb_io)
+  set_target_properties(gatedrccb_io PROPERTIES EXPORT_NAME io)
+  target_link_libraries(gatedrccb_io INTERFACE gatedrccb ${GATEDRCCB_IO_LIBS})
+endif()
+
+# ---- project-internal targets -----------------------------------------------------------------------------------
+if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
+  add_library(gatedrccb_dev_flags INTERFACE)
+  target_compile_options(gatedrccb_dev_flags INTERFACE -Wall -Wextra)
+  if(GATEDRCCB_WERROR)
+    target_compile_options(gatedrccb_dev_flags INTERFACE -Werror)
+  endif()
+  if(GATEDRCCB_NATIVE)
+    target_compile_options(gatedrccb_dev_flags INTERFACE -march=native)
+  endif()
+  # Tests and tools always run optimised, whatever the build type says (the suite must run in minutes).
+  target_compile_options(gatedrccb_dev_flags INTERFACE $<$<NOT:$<CONFIG:Release,RelWithDebInfo>>:-O2>)
+endif()
+
+if(GATEDRCCB_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GATEDRCCB_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(GATEDRCCB_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(GATEDRCCB_INSTALL)
+  include(GatedrccbInstall)
+endif()

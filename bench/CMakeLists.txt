@@ -1,0 +1,11 @@
+# Every bench/bench_*.cpp is one benchmark program (plain C++ with bench/bench_util.hpp: medians, ratios, JSON).
+file(GLOB gatedrccb_bench_srcs CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp")
+foreach(src IN LISTS gatedrccb_bench_srcs)
+  get_filename_component(name "${src}" NAME_WE)
+  add_executable(${name} "${src}")
+  target_link_libraries(${name} PRIVATE gatedrccb gatedrccb_dev_flags)
+  if(TARGET gatedrccb_io)
+    target_link_libraries(${name} PRIVATE gatedrccb_io)
+  endif()
+  target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
+endforeach()

@@ -1,0 +1,31 @@
+# Finds what the project needs, all from the platform's packages (scripts/install-deps.sh installs them on Debian).
+include(GNUInstallDirs)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+if(GATEDRCCB_USE_OPENMP)
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+endif()
+
+# The I/O component: stb (Debian ships libstb.so with stb.pc, no CMake config), libpng (16-bit PNG writing),
+# libtiff (16-bit TIFF of the real gated data), zlib (.npz), nlohmann_json (calibration files).
+find_package(PkgConfig QUIET)
+set(GATEDRCCB_WITH_IO OFF)
+if(PKG_CONFIG_FOUND)
+  pkg_check_modules(STB QUIET IMPORTED_TARGET stb)
+endif()
+find_package(PNG QUIET)
+find_package(TIFF QUIET)
+find_package(ZLIB QUIET)
+find_package(nlohmann_json 3 QUIET)
+if(STB_FOUND AND PNG_FOUND AND TIFF_FOUND AND ZLIB_FOUND AND nlohmann_json_FOUND)
+  set(GATEDRCCB_WITH_IO ON)
+  set(GATEDRCCB_IO_LIBS PkgConfig::STB PNG::PNG TIFF::TIFF ZLIB::ZLIB nlohmann_json::nlohmann_json)
+else()
+  message(STATUS "gatedrccb: I/O component off (needs stb, libpng, libtiff, zlib, nlohmann_json)")
+endif()
+
+if(GATEDRCCB_BUILD_TESTS)
+  find_package(doctest REQUIRED)
+endif()
+if(GATEDRCCB_BUILD_EXAMPLES)
+  find_package(CLI11 QUIET)
+endif()

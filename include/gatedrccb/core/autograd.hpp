@@ -1,0 +1,347 @@
+#pragma once
+// Reverse-mode autodiff, define-by-run (ARCHITECTURE.md). An op whose inputs require grad records one Node: its
+// name, the autograd Meta of each input (not the input's data), the input shapes, and a backward closure that
+// captures only what backward needs. backward() orders the reachable nodes topologically (iteratively, no
+// recursion), runs each once, accumulates gradients, checks each gradient's shape, and frees each node's closure
+// and edges as soon as it ran, so saved tensors die early and a second backward through a freed graph throws.
+#include <string>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+
+#include "tensor.hpp"
+
+namespace gatedrccb {
+
+namespace autograd {
+
+// Gradients of the inputs, in input order; an undefined tensor where an input gets none.
+// `needs[i]` tells whether input i wants a gradient, so a backward can skip work nobody uses.
+template <class T>
+using BackwardFn = std::function<std::vector<Tensor<T>>(const Tensor<T>& grad_output, const std::vector<bool>& needs)>;
+
+template <class T>
+struct Node {
+  std::string name;
+  std::vector<std::shared_ptr<Meta<T>>> inputs;  // null where that input needs no gradient
+  std::vector<Shape> input_shapes;
+  BackwardFn<T> fn;
+  std::weak_ptr<Meta<T>> output;  // for retain_grad()
+  bool released = false;
+};
+
+template <class T>
+struct Meta {
+  bool requires_grad = false;  // leaves only
+  bool retain = false;
+  std::shared_ptr<Node<T>> grad_fn;  // null for leaves
+  Tensor<T> grad;
+  bool wants_grad() const { return requires_grad || grad_fn != nullptr; }
+};
+
+inline bool& grad_mode_flag() {
+  thread_local bool enabled = true;
+  return enabled;
+}
+inline bool& anomaly_flag() {
+  static bool enabled = false;
+  return enabled;
+}
+
+}  // namespace autograd
+
+// RAII: no graph is recorded on this thread while it lives.
+class NoGradGuard {
+ public:
+  NoGradGuard() : prev_(autograd::grad_mode_flag()) { autograd::grad_mode_flag() = false; }
+  ~NoGradGuard() { autograd::grad_mode_flag() = prev_; }
+  NoGradGuard(const NoGradGuard&) = delete;
+  NoGradGuard& operator=(const NoGradGuard&) = delete;
+
+ private:
+  bool prev_;
+};
+
+inline bool is_grad_enabled() { return autograd::grad_mode_flag(); }
+// With anomaly detection on, backward checks every gradient an op produced and throws naming the first op whose
+// gradient has a NaN or Inf.
+inline void detect_anomaly(bool on) { autograd::anomaly_flag() = on; }
+inline bool is_anomaly_enabled() { return autograd::anomaly_flag(); }
+
+namespace autograd {
+
+// True when an op with these inputs must record a node.
+template <class T>
+bool should_record(std::initializer_list<const Tensor<T>*> inputs) {
+  if (!grad_mode_flag()) return false;
+  for (auto* t : inputs)
+    if (t && t->defined() && t->requires_grad()) return true;
+  return false;
+}
+template <class T>
+bool should_record(const std::vector<Tensor<T>>& inputs) {
+  if (!grad_mode_flag()) return false;
+  for (auto& t : inputs)
+    if (t.defined() && t.requires_grad()) return true;
+  return false;
+}
+
+// Attaches a node to `out` (a fresh result of the op). Inputs that are undefined or need no gradient get no edge.
+template <class T>
+void record(Tensor<T>& out, const char* name, const std::vector<Tensor<T>>& inputs, BackwardFn<T> fn) {
+  auto node = std::make_shared<Node<T>>();
+  node->name = name;
+  node->inputs.reserve(inputs.size());
+  for (auto& t : inputs) {
+    if (t.defined() && t.requires_grad()) {
+      auto& m = t.impl()->meta;
+      node->inputs.push_back(m);
+      node->input_shapes.push_back(t.shape());
+    } else {
+      node->inputs.push_back(nullptr);
+      node->input_shapes.push_back(t.defined() ? t.shape() : Shape{});
+    }
+  }
+  node->fn = std::move(fn);
+  auto meta = std::make_shared<Meta<T>>();
+  meta->grad_fn = node;
+  node->output = meta;
+  out.impl()->meta = meta;
+}
+
+template <class T>
+Tensor<T> contiguous_copy(const Tensor<T>& t) {
+  Tensor<T> out = Tensor<T>::empty(t.shape());
+  detail::copy_to_contiguous(t, out.data());
+  return out;
+}
+
+// dst += src elementwise (same shapes; dst contiguous, src any layout).
+template <class T>
+void add_into(Tensor<T>& dst, const Tensor<T>& src) {
+  T* d = dst.data();
+  if (src.is_contiguous()) {
+    const T* s = src.data();
+    parallel_for(0, dst.numel(), 65536, [&](int64_t a, int64_t b) {
+      for (int64_t i = a; i < b; ++i) d[i] += s[i];
+    });
+  } else {
+    const T* s = src.strided_data();
+    detail::for_each_offset(src, [&](int64_t off, int64_t i) { d[i] += s[off]; });
+  }
+}
+
+template <class T>
+void accumulate(Tensor<T>& slot, const Tensor<T>& g) {
+  if (!slot.defined()) {
+    slot = contiguous_copy(g);  // own storage: g may alias another gradient or a saved tensor
+  } else {
+    add_into(slot, g);
+  }
+}
+
+template <class T>
+bool all_finite(const Tensor<T>& t) {
+  Tensor<T> c = t.detached_contiguous();
+  const T* p = c.data();
+  for (int64_t i = 0; i < c.numel(); ++i)
+    if (!std::isfinite(p[i])) return false;
+  return true;
+}
+
+template <class T>
+void run_backward(const Tensor<T>& root, const Tensor<T>& grad_output) {
+  NoGradGuard no_grad;  // backward closures compute with ops; they must not record
+  auto meta = root.impl()->meta;
+  if (!meta || !meta->wants_grad())
+    fail("backward", "tensor of shape ", root.shape(), " does not require grad and has no grad_fn");
+  if (grad_output.shape() != root.shape())
+    fail("backward", "grad_output of shape ", grad_output.shape(), " does not match the tensor's shape ", root.shape());
+  if (!meta->grad_fn) {
+    accumulate(meta->grad, grad_output);
+    return;
+  }
+  // Collect the reachable nodes and count, for each, how many reachable nodes feed gradient into it.
+  std::vector<std::shared_ptr<Node<T>>> nodes;  // keeps every node alive until the pass ends
+  std::unordered_map<Node<T>*, int> deps;
+  std::vector<std::shared_ptr<Node<T>>> stack{meta->grad_fn};
+  std::unordered_set<Node<T>*> seen{meta->grad_fn.get()};
+  while (!stack.empty()) {
+    auto n = stack.back();
+    stack.pop_back();
+    if (n->released)
+      fail("backward", "the graph through '", n->name,
+           "' was already freed by an earlier backward(); recompute the forward pass to differentiate again");
+    nodes.push_back(n);
+    for (auto& in : n->inputs) {
+      if (!in || !in->grad_fn) continue;
+      Node<T>* c = in->grad_fn.get();
+      ++deps[c];
+      if (seen.insert(c).second) stack.push_back(in->grad_fn);
+    }
+  }
+  std::unordered_map<Node<T>*, Tensor<T>> pending;
+  pending[meta->grad_fn.get()] = grad_output;
+  std::vector<std::shared_ptr<Node<T>>> ready{meta->grad_fn};
+  while (!ready.empty()) {
+    auto n = ready.back();
+    ready.pop_back();
+    Tensor<T> g;
+    auto it = pending.find(n.get());
+    if (it != pending.end()) {
+      g = std::move(it->second);
+      pending.erase(it);
+    }
+    if (auto out = n->output.lock(); out && out->retain && g.defined()) accumulate(out->grad, g);
+    if (g.defined() && n->fn) {
+      std::vector<bool> needs(n->inputs.size());
+      for (size_t i = 0; i < needs.size(); ++i) needs[i] = n->inputs[i] != nullptr;
+      std::vector<Tensor<T>> grads = n->fn(g, needs);
+      g = Tensor<T>();
+      if (grads.size() != n->inputs.size())
+        fail("backward", "op '", n->name, "' returned ", grads.size(), " gradients for ", n->inputs.size(), " inputs");
+      for (size_t i = 0; i < grads.size(); ++i) {
+        if (!n->inputs[i] || !grads[i].defined()) continue;
+        if (grads[i].shape() != n->input_shapes[i])
+          fail("backward", "op '", n->name, "' returned a gradient of shape ", grads[i].shape(), " for input ", i,
+               " of shape ", n->input_shapes[i]);
+        if (anomaly_flag() && !all_finite(grads[i]))
+          fail("backward", "anomaly: op '", n->name, "' produced a non-finite gradient for input ", i, " of shape ",
+               n->input_shapes[i]);
+        auto& in = n->inputs[i];
+        if (in->grad_fn) {
+          auto& slot = pending[in->grad_fn.get()];
+          if (!slot.defined()) {
+            slot = grads[i];
+          } else {
+            Tensor<T> s = contiguous_copy(slot);
+            add_into(s, grads[i]);
+            slot = s;
+          }
+        } else if (in->requires_grad) {
+          accumulate(in->grad, grads[i]);
+        }
+      }
+    }
+    for (auto& in : n->inputs) {
+      if (!in || !in->grad_fn) continue;
+      if (--deps[in->grad_fn.get()] == 0) ready.push_back(in->grad_fn);
+    }
+    // Free what this node held: its saved tensors (in the closure) and its edges.
+    n->fn = nullptr;
+    n->inputs.clear();
+    n->released = true;
+  }
+}
+
+}  // namespace autograd
+
+// ---- Tensor members that touch autograd ---------------------------------------------------------------------
+
+template <class T>
+bool Tensor<T>::requires_grad() const {
+  auto& m = req("requires_grad").meta;
+  return m && m->wants_grad();
+}
+
+template <class T>
+bool Tensor<T>::is_leaf() const {
+  auto& m = req("is_leaf").meta;
+  return !m || !m->grad_fn;
+}
+
+template <class T>
+Tensor<T>& Tensor<T>::requires_grad_(bool requires) {
+  auto& im = req("requires_grad_");
+  if (im.meta && im.meta->grad_fn) {
+    if (!requires)
+      fail("requires_grad_", "tensor of shape ", im.shape, " is the output of '", im.meta->grad_fn->name,
+           "'; only leaf tensors can stop requiring grad (use detach())");
+    return *this;
+  }
+  if (!im.meta) im.meta = std::make_shared<autograd::Meta<T>>();
+  im.meta->requires_grad = requires;
+  return *this;
+}
+
+template <class T>
+Tensor<T> Tensor<T>::grad() const {
+  auto& m = req("grad").meta;
+  return m ? m->grad : Tensor<T>();
+}
+
+template <class T>
+void Tensor<T>::set_grad(const Tensor<T>& g) {
+  auto& im = req("set_grad");
+  if (g.defined() && g.shape() != im.shape)
+    fail("set_grad", "gradient of shape ", g.shape(), " does not match the tensor's shape ", im.shape);
+  if (!im.meta) im.meta = std::make_shared<autograd::Meta<T>>();
+  im.meta->grad = g.defined() ? autograd::contiguous_copy(g) : Tensor<T>();
+}
+
+template <class T>
+void Tensor<T>::zero_grad() {
+  auto& m = req("zero_grad").meta;
+  if (m && m->grad.defined()) std::fill_n(m->grad.data(), m->grad.numel(), T(0));
+}
+
+template <class T>
+Tensor<T>& Tensor<T>::retain_grad() {
+  auto& im = req("retain_grad");
+  if (!im.meta || !im.meta->wants_grad())
+    fail("retain_grad", "tensor of shape ", im.shape, " does not require grad");
+  im.meta->retain = true;
+  return *this;
+}
+
+template <class T>
+std::string Tensor<T>::grad_fn_name() const {
+  auto& m = req("grad_fn_name").meta;
+  return m && m->grad_fn ? m->grad_fn->name : std::string();
+}
+
+template <class T>
+void Tensor<T>::backward() const {
+  auto& im = req("backward");
+  if (im.numel != 1)
+    fail("backward", "tensor of shape ", im.shape, " has ", im.numel,
+         " elements; backward() without grad_output needs exactly one (pass grad_output)");
+  autograd::run_backward(*this, Tensor<T>::full(im.shape, T(1)));
+}
+
+template <class T>
+void Tensor<T>::backward(const Tensor<T>& grad_output) const {
+  req("backward");
+  if (!grad_output.defined()) fail("backward", "grad_output is undefined");
+  autograd::run_backward(*this, grad_output);
+}
+
+template <class T>
+Tensor<T> Tensor<T>::detach() const {
+  auto& im = req("detach");
+  return make_view(*this, im.shape, im.strides, im.offset);
+}
+
+template <class T>
+Tensor<T> Tensor<T>::contiguous() const {
+  if (req("contiguous").contiguous) return *this;
+  Tensor<T> out = autograd::contiguous_copy(*this);
+  if (autograd::should_record<T>({this}))
+    autograd::record<T>(out, "contiguous", {*this}, [](const Tensor<T>& g, const std::vector<bool>&) {
+      return std::vector<Tensor<T>>{g};
+    });
+  return out;
+}
+
+template <class T>
+Tensor<T> Tensor<T>::clone() const {
+  req("clone");
+  Tensor<T> out = autograd::contiguous_copy(*this);
+  if (autograd::should_record<T>({this}))
+    autograd::record<T>(out, "clone", {*this}, [](const Tensor<T>& g, const std::vector<bool>&) {
+      return std::vector<Tensor<T>>{g};
+    });
+  return out;
+}
+
+}  // namespace gatedrccb

@@ -1,0 +1,30 @@
+# Each folder tests/<group>/ with .cpp files becomes one doctest executable test_<group>, registered with CTest.
+# Several small executables keep rebuilds local and let the 2 cores build in parallel; every test TU includes only
+# the layer headers it tests. tests/common/ holds the shared doctest main and the gradient-check harness.
+add_library(gatedrccb_test_main OBJECT common/doctest_main.cpp)
+target_link_libraries(gatedrccb_test_main PUBLIC doctest::doctest gatedrccb gatedrccb_dev_flags)
+# Tests fill every freshly allocated tensor with NaN, so an op that leaves an element unwritten fails its test.
+target_compile_definitions(gatedrccb_test_main PUBLIC GATEDRCCB_POISON_EMPTY)
+
+file(GLOB gatedrccb_test_groups LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")
+foreach(dir IN LISTS gatedrccb_test_groups)
+  if(NOT IS_DIRECTORY "${dir}")
+    continue()
+  endif()
+  get_filename_component(group "${dir}" NAME)
+  if(group STREQUAL "common" OR group STREQUAL "package" OR group STREQUAL "fuzz")
+    continue()
+  endif()
+  file(GLOB srcs CONFIGURE_DEPENDS "${dir}/*.cpp")
+  if(NOT srcs)
+    continue()
+  endif()
+  add_executable(test_${group} ${srcs})
+  target_link_libraries(test_${group} PRIVATE gatedrccb_test_main doctest::doctest gatedrccb gatedrccb_dev_flags)
+  if(TARGET gatedrccb_io)
+    target_link_libraries(test_${group} PRIVATE gatedrccb_io)
+  endif()
+  target_include_directories(test_${group} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/common")
+  add_test(NAME ${group} COMMAND test_${group})
+  set_tests_properties(${group} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+endforeach()
