@@ -28,6 +28,13 @@ struct Node {
   BackwardFn<T> fn;
   std::weak_ptr<Meta<T>> output;  // for retain_grad()
   bool released = false;
+
+  Node() = default;
+  Node(const Node&) = delete;
+  Node& operator=(const Node&) = delete;
+  // A graph dropped without backward() would otherwise be destroyed recursively, one stack frame per node, and
+  // overflow the stack on long chains: unlink the nodes this one solely owns iteratively instead.
+  ~Node();
 };
 
 template <class T>
@@ -38,6 +45,19 @@ struct Meta {
   Tensor<T> grad;
   bool wants_grad() const { return requires_grad || grad_fn != nullptr; }
 };
+
+template <class T>
+Node<T>::~Node() {
+  std::vector<std::shared_ptr<Meta<T>>> stack = std::move(inputs);
+  while (!stack.empty()) {
+    std::shared_ptr<Meta<T>> m = std::move(stack.back());
+    stack.pop_back();
+    if (m && m.use_count() == 1 && m->grad_fn && m->grad_fn.use_count() == 1) {
+      for (auto& in : m->grad_fn->inputs) stack.push_back(std::move(in));
+      m->grad_fn->inputs.clear();
+    }
+  }
+}
 
 inline bool& grad_mode_flag() {
   thread_local bool enabled = true;
