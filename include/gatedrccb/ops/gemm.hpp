@@ -1,0 +1,153 @@
+#pragma once
+// The library's one GEMM, deterministic for any thread count (ARCHITECTURE.md, core decisions).
+//
+//   C = alpha * op(A) * op(B) + beta * C,   op(X) = X or X^T,   all matrices ROW-MAJOR:
+//   op(A) is m×k, op(B) is k×n, C is m×n. Element (i, j) of a stored matrix X lives at x[i * ldx + j].
+//   trans_a: A is stored k×m (lda >= m) and used transposed; otherwise stored m×k (lda >= k). Same for B
+//   (stored n×k when trans_b, else k×n). ldc >= n. beta == 0 ignores C's old contents (NaN included), as BLAS.
+//
+// Determinism: C is cut into tiles whose boundaries depend only on (m, n, k), never on the thread count; each tile
+// is one serial Eigen product through Eigen::Map (with strides). Every element of C is computed by the same code
+// with the same summation order whether the tiles run on 1 or N threads. Eigen's own threading stays off
+// (EIGEN_DONT_PARALLELIZE): its blocking would depend on the thread count.
+//
+// gemm() spreads the tiles over the library's threads with parallel_for; gemm_serial() runs the same tiles in
+// order on the calling thread, for callers that are already inside a parallel block (e.g. one image of a batch
+// per block). Both give bitwise-identical results.
+#include <algorithm>
+#include <cstdint>
+
+// GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics once Eigen's kernels are inlined here
+// (a known false positive of _mm256_undefined_pd); it is silenced for this header only.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <Eigen/Core>
+
+#include "../core/parallel.hpp"
+
+namespace gatedrccb {
+namespace detail {
+
+// How C is tiled: tiles of tm rows × tn columns (the last row/column of tiles may be smaller).
+struct GemmTiling {
+  int64_t tm = 0, tn = 0;
+  int64_t row_tiles = 1, col_tiles = 1;
+  int64_t tiles() const { return row_tiles * col_tiles; }
+};
+
+// Multiply-adds below which one tile does it all (a thread fork costs about as much as this much work).
+constexpr int64_t kGemmSerialMacs = int64_t(1) << 18;
+// Work per tile we aim for above that, so that tiles are large enough for Eigen's blocking to run near peak.
+constexpr int64_t kGemmTileMacs = int64_t(1) << 24;
+constexpr int64_t kGemmMaxTiles = 8;
+
+inline int64_t round_up(int64_t x, int64_t mult) { return (x + mult - 1) / mult * mult; }
+
+// Tiling from the sizes only. An even tile count (when there is more than one) keeps 2 threads balanced.
+// The longer side of C is split: rows in multiples of 8 (Eigen's register block along the rows of a row-major
+// C is 4 or 8), columns in multiples of 64 (a few cache lines, a whole number of 16-float SIMD registers).
+inline GemmTiling gemm_tiling(int64_t m, int64_t n, int64_t k) {
+  GemmTiling t;
+  t.tm = m;
+  t.tn = n;
+  const int64_t macs = m * n * std::max<int64_t>(k, 1);
+  if (m <= 0 || n <= 0 || macs <= kGemmSerialMacs) return t;
+  int64_t want = std::clamp<int64_t>((macs + kGemmTileMacs - 1) / kGemmTileMacs, 2, kGemmMaxTiles);
+  want += want & 1;
+  constexpr int64_t row_mult = 8, col_mult = 64;
+  const bool split_rows = m >= n ? m >= 2 * row_mult : n < 2 * col_mult;
+  if (split_rows) {
+    const int64_t most = std::max<int64_t>(1, m / row_mult);
+    int64_t parts = std::min(want, most);
+    t.tm = round_up((m + parts - 1) / parts, row_mult);
+    t.row_tiles = (m + t.tm - 1) / t.tm;
+  } else {
+    const int64_t most = std::max<int64_t>(1, n / col_mult);
+    int64_t parts = std::min(want, most);
+    t.tn = round_up((n + parts - 1) / parts, col_mult);
+    t.col_tiles = (n + t.tn - 1) / t.tn;
+  }
+  return t;
+}
+
+// One tile: C[i0:i0+mm, j0:j0+nn] of the product, by Eigen on the calling thread.
+template <class T>
+void gemm_tile(bool trans_a, bool trans_b, int64_t i0, int64_t mm, int64_t j0, int64_t nn, int64_t k, T alpha,
+               const T* a, int64_t lda, const T* b, int64_t ldb, T beta, T* c, int64_t ldc) {
+  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using Stride = Eigen::OuterStride<>;
+  using CMap = Eigen::Map<const Mat, Eigen::Unaligned, Stride>;
+  Eigen::Map<Mat, Eigen::Unaligned, Stride> C(c + i0 * ldc + j0, mm, nn, Stride(ldc));
+  if (k == 0) {
+    if (beta == T(0))
+      C.setZero();
+    else
+      C *= beta;
+    return;
+  }
+  // A tile of op(A) is rows i0.. of A, or columns i0.. of the stored k×m matrix; likewise for B.
+  const CMap A = trans_a ? CMap(a + i0, k, mm, Stride(lda)) : CMap(a + i0 * lda, mm, k, Stride(lda));
+  const CMap B = trans_b ? CMap(b + j0 * ldb, nn, k, Stride(ldb)) : CMap(b + j0, k, nn, Stride(ldb));
+  auto run = [&](const auto& opA, const auto& opB) {
+    if (beta == T(0)) {
+      if (alpha == T(1))
+        C.noalias() = opA * opB;
+      else
+        C.noalias() = alpha * opA * opB;
+    } else {
+      if (beta != T(1)) C *= beta;
+      if (alpha == T(1))
+        C.noalias() += opA * opB;
+      else
+        C.noalias() += alpha * opA * opB;
+    }
+  };
+  if (trans_a && trans_b)
+    run(A.transpose(), B.transpose());
+  else if (trans_a)
+    run(A.transpose(), B);
+  else if (trans_b)
+    run(A, B.transpose());
+  else
+    run(A, B);
+}
+
+template <class T>
+void gemm_run_tile(const GemmTiling& t, int64_t idx, bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k,
+                   T alpha, const T* a, int64_t lda, const T* b, int64_t ldb, T beta, T* c, int64_t ldc) {
+  const int64_t ti = idx / t.col_tiles, tj = idx % t.col_tiles;
+  const int64_t i0 = ti * t.tm, j0 = tj * t.tn;
+  gemm_tile(trans_a, trans_b, i0, std::min(t.tm, m - i0), j0, std::min(t.tn, n - j0), k, alpha, a, lda, b, ldb,
+            beta, c, ldc);
+}
+
+// C = alpha * op(A) op(B) + beta * C (row-major; see the top of this file), tiles spread over the threads.
+template <class T>
+void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha, const T* a, int64_t lda, const T* b,
+          int64_t ldb, T beta, T* c, int64_t ldc) {
+  if (m <= 0 || n <= 0) return;
+  const GemmTiling t = gemm_tiling(m, n, k);
+  parallel_for(0, t.tiles(), 1, [&](int64_t s, int64_t e) {
+    for (int64_t idx = s; idx < e; ++idx)
+      gemm_run_tile(t, idx, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+  });
+}
+
+// The same product, same tiles, run in order on the calling thread (bitwise equal to gemm()).
+template <class T>
+void gemm_serial(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha, const T* a, int64_t lda,
+                 const T* b, int64_t ldb, T beta, T* c, int64_t ldc) {
+  if (m <= 0 || n <= 0) return;
+  const GemmTiling t = gemm_tiling(m, n, k);
+  for (int64_t idx = 0; idx < t.tiles(); ++idx)
+    gemm_run_tile(t, idx, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+}
+
+}  // namespace detail
+}  // namespace gatedrccb
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
