@@ -1,0 +1,384 @@
+#pragma once
+// conv2d (torch.nn.functional.conv2d): input N×C×H×W, weight C_out×(C/groups)×kh×kw, optional bias C_out,
+// stride / padding / dilation as Int2 pairs, groups. Output N×C_out×H_out×W_out,
+// H_out = (H + 2·ph - dh·(kh-1) - 1) / sh + 1 (floor), likewise W_out.
+//
+// Three kernels, one contract:
+//  * pointwise (1×1, stride 1, no padding): the input planes already are the GEMM operand, Y_n = W · X_n;
+//  * depthwise (one input channel per group, e.g. MPViT's 3×3 depthwise convs): a direct kernel per plane;
+//  * general: im2col of a tile of output positions into a per-thread buffer, then one GEMM per tile
+//    (detail::gemm_serial, the library's deterministic GEMM).
+// Determinism (ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
+// outputs per block; the weight gradient keeps one partial sum per block of (image, tile) items, combined in block
+// order; bias and depthwise weight gradients are computed per channel by one block each.
+// detail::conv2d_impl(..., ConvPath::General) forces the general path (the tests' oracle for the fast paths).
+#include <algorithm>
+#include <vector>
+
+#include "gemm.hpp"
+#include "unfold.hpp"
+
+namespace gatedrccb {
+
+namespace detail {
+
+enum class ConvPath { Auto, General };
+
+struct ConvSpec {
+  Window2d g;
+  int64_t N = 0, C = 0, Cout = 0, groups = 1;
+  int64_t Cg = 0, Coutg = 0;  // channels per group, in and out
+  int64_t K = 0;              // Cg·kh·kw: the GEMM's inner size per group
+  bool pointwise = false, depthwise = false;
+  // Output positions per tile: whole output rows, about `cols` columns (a few MiB of im2col buffer).
+  int64_t rows_per_tile = 1, tiles = 1;
+  int64_t tile_cols() const { return rows_per_tile * g.Wo; }
+};
+
+template <class T>
+ConvSpec conv_spec(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias, Int2 stride,
+                   Int2 padding, Int2 dilation, int64_t groups, ConvPath path) {
+  const char* op = "conv2d";
+  check(input.defined() && weight.defined(), op, "input and weight must be defined");
+  check(input.dim() == 4, op, "input must be 4-d N×C×H×W, got ", input.shape());
+  check(weight.dim() == 4, op, "weight must be 4-d C_out×C_in/groups×kh×kw, got ", weight.shape(), " (input ",
+        input.shape(), ")");
+  check(groups >= 1, op, "groups must be >= 1, got ", groups, " (input ", input.shape(), ", weight ", weight.shape(),
+        ")");
+  ConvSpec s;
+  s.N = input.size(0), s.C = input.size(1), s.Cout = weight.size(0), s.groups = groups;
+  if (s.Cout % groups != 0)
+    fail(op, "weight ", weight.shape(), " has ", s.Cout, " output channels, not divisible by groups=", groups);
+  if (s.C != weight.size(1) * groups)
+    fail(op, "input ", input.shape(), " has ", s.C, " channels but weight ", weight.shape(), " expects ",
+         weight.size(1) * groups, " (groups=", groups, ")");
+  if (bias.defined() && (bias.dim() != 1 || bias.size(0) != s.Cout))
+    fail(op, "bias ", bias.shape(), " must have shape [", s.Cout, "] for weight ", weight.shape());
+  s.g = make_window(op, input.shape(), Int2(weight.size(2), weight.size(3)), stride, padding, dilation);
+  s.Cg = s.C / groups;
+  s.Coutg = s.Cout / groups;
+  s.K = s.Cg * s.g.taps();
+  const bool fast = path == ConvPath::Auto;
+  const Window2d& g = s.g;
+  s.pointwise = fast && g.kh == 1 && g.kw == 1 && g.sh == 1 && g.sw == 1 && g.ph == 0 && g.pw == 0;
+  s.depthwise = fast && !s.pointwise && s.Cg == 1;
+  const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(s.K, 1), 256, 2048);
+  s.rows_per_tile = std::clamp<int64_t>(g.Wo > 0 ? cols / g.Wo : 1, 1, std::max<int64_t>(g.Ho, 1));
+  s.tiles = (g.Ho + s.rows_per_tile - 1) / s.rows_per_tile;
+  return s;
+}
+
+// A per-thread scratch buffer (slot: independent buffers for nested uses), grown on demand and kept for reuse.
+template <class T>
+T* conv_scratch(size_t n, int slot) {
+  thread_local std::vector<T> bufs[2];
+  auto& b = bufs[slot];
+  if (b.size() < n) b.resize(n);
+  return b.data();
+}
+
+// ---- general / pointwise forward -----------------------------------------------------------------------------
+
+template <class T>
+void conv_forward_gemm(const ConvSpec& s, const T* x, const T* w, const T* bias, T* y) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles;
+  parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
+      const int64_t l0 = ti * s.tile_cols(), l1 = std::min(L, l0 + s.tile_cols()), t = l1 - l0;
+      const T* xin = x + (n * s.C + grp * s.Cg) * HW;
+      const T* B;
+      int64_t ldb;
+      if (s.pointwise) {
+        B = xin + l0;
+        ldb = L;
+      } else {
+        T* col = conv_scratch<T>(size_t(s.K * t), 0);
+        im2col_tile(xin, s.Cg, g, l0, l1, col, t);
+        B = col;
+        ldb = t;
+      }
+      T* out = y + (n * s.Cout + grp * s.Coutg) * L + l0;
+      gemm_serial<T>(false, false, s.Coutg, t, s.K, T(1), w + grp * s.Coutg * s.K, s.K, B, ldb, T(0), out, L);
+      if (bias)
+        for (int64_t r = 0; r < s.Coutg; ++r) {
+          const T bv = bias[grp * s.Coutg + r];
+          T* o = out + r * L;
+          for (int64_t l = 0; l < t; ++l) o[l] += bv;
+        }
+    }
+  });
+}
+
+// ---- depthwise (Cg == 1): direct kernels ---------------------------------------------------------------------
+
+// d[ow·step] += a · s[ow] for ow in [lo, hi): the one inner loop of the depthwise kernels (step 1 vectorises).
+template <class T>
+inline void axpy_strided(T a, const T* s, int64_t ss, T* d, int64_t ds, int64_t lo, int64_t hi) {
+  if (ss == 1 && ds == 1) {
+    for (int64_t i = lo; i < hi; ++i) d[i] += a * s[i];
+  } else {
+    for (int64_t i = lo; i < hi; ++i) d[i * ds] += a * s[i * ss];
+  }
+}
+
+// acc[0..16) += a[i] · b[i·sb], lane i % 16 of the run [lo, hi): a fixed summation order that still vectorises.
+template <class T>
+inline void dot_lanes(const T* a, const T* b, int64_t sb, int64_t lo, int64_t hi, T* acc) {
+  int64_t i = lo;
+  if (sb == 1) {
+    for (; i + 16 <= hi; i += 16)
+      for (int k = 0; k < 16; ++k) acc[k] += a[i + k] * b[i + k];
+  } else {
+    for (; i + 16 <= hi; i += 16)
+      for (int k = 0; k < 16; ++k) acc[k] += a[i + k] * b[(i + k) * sb];
+  }
+  for (int k = 0; i < hi; ++i, ++k) acc[k] += a[i] * b[i * sb];
+}
+
+template <class T>
+T sum_lanes(const T* acc) {
+  T r = 0;
+  for (int k = 0; k < 16; ++k) r += acc[k];
+  return r;
+}
+
+template <class T>
+void conv_forward_depthwise(const ConvSpec& s, const T* x, const T* w, const T* bias, T* y) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, taps = g.taps();
+  parallel_for(0, s.N * s.Cout, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t p = b0; p < b1; ++p) {
+      const int64_t n = p / s.Cout, oc = p % s.Cout, ic = oc / s.Coutg;
+      const T* xin = x + (n * s.C + ic) * HW;
+      T* out = y + p * L;
+      std::fill_n(out, L, bias ? bias[oc] : T(0));
+      for (int64_t i = 0; i < g.kh; ++i)
+        for (int64_t j = 0; j < g.kw; ++j) {
+          const T wv = w[oc * taps + i * g.kw + j];
+          int64_t lo, hi;
+          valid_range(g.W, g.Wo, g.sw, g.pw, j * g.dw, lo, hi);
+          for (int64_t oh = 0; oh < g.Ho; ++oh) {
+            const int64_t ih = oh * g.sh - g.ph + i * g.dh;
+            if (ih < 0 || ih >= g.H) continue;
+            axpy_strided(wv, xin + ih * g.W + j * g.dw - g.pw, g.sw, out + oh * g.Wo, 1, lo, hi);
+          }
+        }
+    }
+  });
+}
+
+// Input gradient: each (n, input channel) plane gathers from its Coutg output channels.
+template <class T>
+void conv_backward_input_depthwise(const ConvSpec& s, const T* gy, const T* w, T* gx) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, taps = g.taps();
+  parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t p = b0; p < b1; ++p) {
+      const int64_t n = p / s.C, ic = p % s.C;
+      T* d = gx + p * HW;
+      std::fill_n(d, HW, T(0));
+      for (int64_t m = 0; m < s.Coutg; ++m) {
+        const int64_t oc = ic * s.Coutg + m;
+        const T* go = gy + (n * s.Cout + oc) * L;
+        for (int64_t i = 0; i < g.kh; ++i)
+          for (int64_t j = 0; j < g.kw; ++j) {
+            const T wv = w[oc * taps + i * g.kw + j];
+            int64_t lo, hi;
+            valid_range(g.W, g.Wo, g.sw, g.pw, j * g.dw, lo, hi);
+            for (int64_t oh = 0; oh < g.Ho; ++oh) {
+              const int64_t ih = oh * g.sh - g.ph + i * g.dh;
+              if (ih < 0 || ih >= g.H) continue;
+              axpy_strided(wv, go + oh * g.Wo, 1, d + ih * g.W + j * g.dw - g.pw, g.sw, lo, hi);
+            }
+          }
+      }
+    }
+  });
+}
+
+// Weight gradient: one block per output channel sums over the batch itself (no partial sums needed).
+template <class T>
+void conv_backward_weight_depthwise(const ConvSpec& s, const T* gy, const T* x, T* gw) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, taps = g.taps();
+  parallel_for(0, s.Cout, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t oc = b0; oc < b1; ++oc) {
+      const int64_t ic = oc / s.Coutg;
+      for (int64_t i = 0; i < g.kh; ++i)
+        for (int64_t j = 0; j < g.kw; ++j) {
+          T acc[16] = {};
+          int64_t lo, hi;
+          valid_range(g.W, g.Wo, g.sw, g.pw, j * g.dw, lo, hi);
+          for (int64_t n = 0; n < s.N; ++n) {
+            const T* go = gy + (n * s.Cout + oc) * L;
+            const T* xin = x + (n * s.C + ic) * HW;
+            for (int64_t oh = 0; oh < g.Ho; ++oh) {
+              const int64_t ih = oh * g.sh - g.ph + i * g.dh;
+              if (ih < 0 || ih >= g.H) continue;
+              dot_lanes(go + oh * g.Wo, xin + ih * g.W + j * g.dw - g.pw, g.sw, lo, hi, acc);
+            }
+          }
+          gw[oc * taps + i * g.kw + j] = sum_lanes(acc);
+        }
+    }
+  });
+}
+
+// ---- general / pointwise backward ----------------------------------------------------------------------------
+
+// Input gradient. Pointwise: gX_n = Wᵀ gY_n per tile. General: one block per (image, group, chunk of input
+// channels) walks the output tiles in order: dcol = W[:, chunk]ᵀ · gY[:, tile], scattered into the chunk's planes.
+// A block owns its planes, so the overlap of neighbouring tiles is summed in a fixed order.
+template <class T>
+void conv_backward_input_gemm(const ConvSpec& s, const T* gy, const T* w, T* gx) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, taps = g.taps();
+  if (s.pointwise) {
+    const int64_t nt = s.tiles;
+    parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t blk = b0; blk < b1; ++blk) {
+        const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
+        const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
+        gemm_serial<T>(true, false, s.Cg, t, s.Coutg, T(1), w + grp * s.Coutg * s.K, s.K,
+                       gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, T(0), gx + (n * s.C + grp * s.Cg) * L + l0, L);
+      }
+    });
+    return;
+  }
+  // Channels per chunk: enough rows (cc·taps >= 64) for an efficient GEMM, few enough for parallel blocks.
+  const int64_t cc = std::min<int64_t>(s.Cg, std::max<int64_t>(1, (64 + taps - 1) / taps));
+  const int64_t chunks = (s.Cg + cc - 1) / cc;
+  parallel_for(0, s.N * G * chunks, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t n = blk / (G * chunks), grp = (blk / chunks) % G, ch = blk % chunks;
+      const int64_t c0 = ch * cc, nc = std::min(s.Cg, c0 + cc) - c0;
+      T* planes = gx + (n * s.C + grp * s.Cg + c0) * HW;
+      std::fill_n(planes, nc * HW, T(0));
+      T* dcol = conv_scratch<T>(size_t(nc * taps * s.tile_cols()), 1);
+      for (int64_t ti = 0; ti < s.tiles; ++ti) {
+        const int64_t oh0 = ti * s.rows_per_tile, oh1 = std::min(g.Ho, oh0 + s.rows_per_tile);
+        const int64_t l0 = oh0 * g.Wo, t = (oh1 - oh0) * g.Wo;
+        // dcol (nc·taps × t) = W_g[:, c0·taps ..]ᵀ (stored Coutg × K) · gY_g[:, l0 .. l0+t]
+        gemm_serial<T>(true, false, nc * taps, t, s.Coutg, T(1), w + grp * s.Coutg * s.K + c0 * taps, s.K,
+                       gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, T(0), dcol, t);
+        for (int64_t c = 0; c < nc; ++c) col2im_rows(dcol + c * taps * t, t, g, oh0, oh1, planes + c * HW);
+      }
+    }
+  });
+}
+
+// Weight gradient: blocks of consecutive (image, tile) items, one partial gW per block, summed in block order.
+template <class T>
+void conv_backward_weight_gemm(const ConvSpec& s, const T* gy, const T* x, T* gw) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles;
+  const int64_t items = s.N * nt;
+  const int64_t nblk = std::min<int64_t>(items, 8);
+  const int64_t per = (items + nblk - 1) / nblk;
+  const int64_t wsize = s.Cout * s.K;
+  std::vector<T> partial(size_t(nblk * wsize));
+  parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      T* acc = partial.data() + blk * wsize;
+      const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
+      for (int64_t it = it0; it < it1; ++it) {
+        const int64_t n = it / nt, ti = it % nt;
+        const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
+        const T beta = it == it0 ? T(0) : T(1);
+        const T* col = nullptr;
+        int64_t ldb = L;
+        if (!s.pointwise) {
+          T* buf = conv_scratch<T>(size_t(s.C * g.taps() * t), 0);
+          im2col_tile(x + n * s.C * HW, s.C, g, l0, l0 + t, buf, t);
+          col = buf;
+          ldb = t;
+        }
+        for (int64_t grp = 0; grp < G; ++grp) {
+          // gW_g (Coutg × K) += gY_g[:, tile] (Coutg × t) · col_g[:, tile]ᵀ (col_g stored K × t)
+          const T* B = s.pointwise ? x + (n * s.C + grp * s.Cg) * HW + l0 : col + grp * s.K * t;
+          gemm_serial<T>(false, true, s.Coutg, s.K, t, T(1), gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, B, ldb,
+                         beta, acc + grp * s.Coutg * s.K, s.K);
+        }
+      }
+    }
+  });
+  parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
+    for (int64_t i = a; i < b; ++i) {
+      T v = partial[size_t(i)];
+      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[size_t(blk * wsize + i)];
+      gw[i] = v;
+    }
+  });
+}
+
+// gBias[oc] = Σ_n Σ_l gY[n, oc, l], one block per channel.
+template <class T>
+void conv_backward_bias(const ConvSpec& s, const T* gy, T* gb) {
+  const int64_t L = s.g.L();
+  parallel_for(0, s.Cout, 1, [&](int64_t b0, int64_t b1) {
+    std::vector<T> ones(size_t(L), T(1));
+    for (int64_t oc = b0; oc < b1; ++oc) {
+      T acc[16] = {};
+      for (int64_t n = 0; n < s.N; ++n) dot_lanes(gy + (n * s.Cout + oc) * L, ones.data(), 1, 0, L, acc);
+      gb[oc] = sum_lanes(acc);
+    }
+  });
+}
+
+template <class T>
+Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias, Int2 stride,
+                      Int2 padding, Int2 dilation, int64_t groups, ConvPath path) {
+  const ConvSpec s = conv_spec(input, weight, bias, stride, padding, dilation, groups, path);
+  Tensor<T> x = input.detached_contiguous();
+  Tensor<T> w = weight.detached_contiguous();
+  Tensor<T> b = bias.defined() ? bias.detached_contiguous() : Tensor<T>();
+  Tensor<T> y = Tensor<T>::empty({s.N, s.Cout, s.g.Ho, s.g.Wo});
+  if (y.numel() > 0) {
+    if (s.depthwise)
+      conv_forward_depthwise(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+    else
+      conv_forward_gemm(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+  }
+  if (autograd::should_record<T>({&input, &weight, &bias})) {
+    // Keep only what each gradient needs: W for gX, X for gW.
+    Tensor<T> xs = weight.requires_grad() ? x : Tensor<T>();
+    Tensor<T> ws = input.requires_grad() ? w : Tensor<T>();
+    const bool has_bias = bias.defined();
+    autograd::record<T>(y, "conv2d", {input, weight, bias}, [s, xs, ws, has_bias](const Tensor<T>& gout,
+                                                                                  const std::vector<bool>& need) {
+      Tensor<T> gyt = gout.detached_contiguous();
+      const T* gy = gyt.data();
+      Tensor<T> gx, gw, gb;
+      if (need[0]) {
+        gx = Tensor<T>::empty({s.N, s.C, s.g.H, s.g.W});
+        if (gx.numel() > 0 && s.g.L() == 0) std::fill_n(gx.data(), gx.numel(), T(0));
+        else if (s.depthwise) conv_backward_input_depthwise(s, gy, ws.data(), gx.data());
+        else conv_backward_input_gemm(s, gy, ws.data(), gx.data());
+      }
+      if (need[1]) {
+        gw = Tensor<T>::empty({s.Cout, s.Cg, s.g.kh, s.g.kw});
+        if (s.N == 0) std::fill_n(gw.data(), gw.numel(), T(0));
+        else if (s.depthwise) conv_backward_weight_depthwise(s, gy, xs.data(), gw.data());
+        else conv_backward_weight_gemm(s, gy, xs.data(), gw.data());
+      }
+      if (has_bias && need[2]) {
+        gb = Tensor<T>::empty({s.Cout});
+        conv_backward_bias(s, gy, gb.data());
+      }
+      return std::vector<Tensor<T>>{gx, gw, gb};
+    });
+  }
+  return y;
+}
+
+}  // namespace detail
+
+template <class T>
+Tensor<T> conv2d(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias = {}, Int2 stride = 1,
+                 Int2 padding = 0, Int2 dilation = 1, int64_t groups = 1) {
+  return detail::conv2d_impl(input, weight, bias, stride, padding, dilation, groups, detail::ConvPath::Auto);
+}
+
+}  // namespace gatedrccb

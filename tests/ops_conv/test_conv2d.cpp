@@ -1,0 +1,236 @@
+// conv2d: hand-computed forward cases, a naive 7-loop reference across options, gradients in double for every
+// option (stride, padding, dilation, groups incl. depthwise, rectangular kernels, bias or not, sizes 1), the
+// pointwise and depthwise fast paths against the general im2col path, errors, and thread-count determinism.
+#include <doctest/doctest.h>
+
+#include <gatedrccb/core.hpp>
+#include <gatedrccb/ops/conv2d.hpp>
+
+#include "gradcheck.hpp"
+
+using gatedrccb::Int2;
+using gatedrccb::Tensor;
+using TD = Tensor<double>;
+using TF = Tensor<float>;
+
+namespace {
+
+struct Opt {
+  Int2 stride = 1, padding = 0, dilation = 1;
+  int64_t groups = 1;
+};
+
+// Direct definition of the convolution (cross-correlation), written independently of the library's kernels.
+TD naive_conv(const TD& x, const TD& w, const TD& b, const Opt& o) {
+  const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  const int64_t Co = w.size(0), Cg = w.size(1), kh = w.size(2), kw = w.size(3);
+  const int64_t Ho = (H + 2 * o.padding.h - o.dilation.h * (kh - 1) - 1) / o.stride.h + 1;
+  const int64_t Wo = (W + 2 * o.padding.w - o.dilation.w * (kw - 1) - 1) / o.stride.w + 1;
+  (void)C;
+  auto xv = x.to_vector(), wv = w.to_vector();
+  std::vector<double> bv = b.defined() ? b.to_vector() : std::vector<double>(size_t(Co), 0.0);
+  std::vector<double> y(size_t(N * Co * Ho * Wo));
+  const int64_t Cog = Co / o.groups;
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t oc = 0; oc < Co; ++oc)
+      for (int64_t oh = 0; oh < Ho; ++oh)
+        for (int64_t ow = 0; ow < Wo; ++ow) {
+          double s = bv[size_t(oc)];
+          const int64_t grp = oc / Cog;
+          for (int64_t c = 0; c < Cg; ++c)
+            for (int64_t i = 0; i < kh; ++i)
+              for (int64_t j = 0; j < kw; ++j) {
+                const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
+                const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
+                if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
+                s += xv[size_t(((n * x.size(1) + grp * Cg + c) * H + ih) * W + iw)] *
+                     wv[size_t(((oc * Cg + c) * kh + i) * kw + j)];
+              }
+          y[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] = s;
+        }
+  return TD::from_vector({N, Co, Ho, Wo}, y);
+}
+
+struct ConvCase {
+  const char* name;
+  gatedrccb::Shape x, w;
+  bool bias;
+  Opt o;
+};
+
+// Small shapes covering every option; names say what each exercises.
+std::vector<ConvCase> cases() {
+  return {
+      {"3x3 plain", {1, 2, 5, 6}, {3, 2, 3, 3}, true, {}},
+      {"3x3 pad 1 no bias", {2, 2, 4, 5}, {3, 2, 3, 3}, false, {1, 1, 1, 1}},
+      {"stride 2 pad 1", {1, 3, 7, 6}, {2, 3, 3, 3}, true, {2, 1, 1, 1}},
+      {"stride (2,1) pad (0,2)", {1, 2, 6, 5}, {2, 2, 3, 3}, true, {{2, 1}, {0, 2}, 1, 1}},
+      {"dilation 2 pad 2", {1, 2, 6, 7}, {2, 2, 3, 3}, true, {1, 2, 2, 1}},
+      {"dilation (1,2) stride (1,2)", {1, 1, 5, 9}, {2, 1, 2, 3}, false, {{1, 2}, {1, 1}, {1, 2}, 1}},
+      {"groups 2", {1, 4, 5, 5}, {6, 2, 3, 3}, true, {1, 1, 1, 2}},
+      {"depthwise 3x3", {2, 3, 5, 6}, {3, 1, 3, 3}, true, {1, 1, 1, 3}},
+      {"depthwise stride 2 dilation 2", {1, 3, 7, 8}, {3, 1, 3, 3}, false, {2, 2, 2, 3}},
+      {"depthwise multiplier 2", {1, 2, 5, 5}, {4, 1, 3, 3}, true, {1, 1, 1, 2}},
+      {"1x5 pad (0,2)", {1, 3, 3, 7}, {2, 3, 1, 5}, true, {1, {0, 2}, 1, 1}},
+      {"5x1 pad (2,0)", {1, 3, 7, 3}, {2, 3, 5, 1}, true, {1, {2, 0}, 1, 1}},
+      {"7x7 stride 2 pad 3 (stem)", {1, 2, 9, 10}, {2, 2, 7, 7}, true, {2, 3, 1, 1}},
+      {"1x1 pointwise", {2, 3, 3, 4}, {5, 3, 1, 1}, true, {}},
+      {"1x1 pointwise groups 3", {1, 6, 3, 3}, {3, 2, 1, 1}, false, {1, 0, 1, 3}},
+      {"1x1 stride 2", {1, 3, 5, 5}, {2, 3, 1, 1}, true, {2, 0, 1, 1}},
+      {"1x1 pad 1", {1, 2, 3, 3}, {2, 2, 1, 1}, true, {1, 1, 1, 1}},
+      {"size-1 input, kernel 1", {1, 1, 1, 1}, {1, 1, 1, 1}, true, {}},
+      {"size-1 input, 3x3 pad 1", {1, 2, 1, 1}, {2, 2, 3, 3}, true, {1, 1, 1, 1}},
+      {"kernel = input", {1, 2, 3, 4}, {3, 2, 3, 4}, true, {}},
+  };
+}
+
+}  // namespace
+
+TEST_CASE("conv2d: 3x3 box filter on a known image") {
+  // 1 2 3 / 4 5 6 / 7 8 9 with a 3×3 box of ones, padding 1: each output is the sum of its in-image neighbours.
+  TF x = TF::from_vector({1, 1, 3, 3}, {1, 2, 3, 4, 5, 6, 7, 8, 9});
+  TF w = TF::ones({1, 1, 3, 3});
+  TF y = gatedrccb::conv2d(x, w, {}, 1, 1);
+  CHECK(y.shape() == gatedrccb::Shape{1, 1, 3, 3});
+  CHECK(y.to_vector() == std::vector<float>{12, 21, 16, 27, 45, 33, 24, 39, 28});
+  // Stride 2 keeps the corners; a bias of 0.5 adds to each.
+  TF b = TF::from_vector({1}, {0.5f});
+  TF y2 = gatedrccb::conv2d(x, w, b, 2, 1);
+  CHECK(y2.shape() == gatedrccb::Shape{1, 1, 2, 2});
+  CHECK(y2.to_vector() == std::vector<float>{12.5f, 16.5f, 24.5f, 28.5f});
+  // No padding: the single full window.
+  CHECK(gatedrccb::conv2d(x, w).to_vector() == std::vector<float>{45});
+  // 1×3 horizontal difference [-1 0 1], padding (0,1): right minus left neighbour.
+  TF d = TF::from_vector({1, 1, 1, 3}, {-1, 0, 1});
+  CHECK(gatedrccb::conv2d(x, d, {}, 1, Int2(0, 1)).to_vector() == std::vector<float>{2, 2, -2, 5, 2, -5, 8, 2, -8});
+}
+
+TEST_CASE("conv2d: forward matches the naive definition for every option") {
+  uint64_t seed = 1;
+  for (const auto& c : cases()) {
+    CAPTURE(c.name);
+    TD x = gradcheck::uniform(c.x, seed++), w = gradcheck::uniform(c.w, seed++);
+    TD b = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
+    TD ref = naive_conv(x, w, b, c.o);
+    for (auto path : {gatedrccb::detail::ConvPath::Auto, gatedrccb::detail::ConvPath::General}) {
+      TD y = gatedrccb::detail::conv2d_impl(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, path);
+      REQUIRE(y.shape() == ref.shape());
+      auto yv = y.to_vector(), rv = ref.to_vector();
+      for (size_t i = 0; i < yv.size(); ++i) REQUIRE(yv[i] == doctest::Approx(rv[i]).epsilon(1e-12));
+    }
+  }
+}
+
+TEST_CASE("conv2d: gradients for input, weight and bias across options") {
+  std::vector<gradcheck::Case> cs;
+  uint64_t seed = 100;
+  for (const auto& c : cases()) {
+    Opt o = c.o;
+    TD x = gradcheck::uniform(c.x, seed++), w = gradcheck::uniform(c.w, seed++);
+    TD b = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
+    cs.push_back({c.name,
+                  [o](const std::vector<TD>& v) {
+                    return gatedrccb::conv2d(v[0], v[1], v[2], o.stride, o.padding, o.dilation, o.groups);
+                  },
+                  {x, w, b}});
+  }
+  gradcheck::check_all(cs);
+}
+
+TEST_CASE("conv2d: only the input, or only the weight, requires grad") {
+  TD x = gradcheck::uniform({1, 2, 4, 4}, 7), w = gradcheck::uniform({2, 2, 3, 3}, 8);
+  gradcheck::check_all({{"input only", [](const std::vector<TD>& v) { return gatedrccb::conv2d(v[0], v[1], {}, 1, 1); },
+                         {x, w}, {true, false}},
+                        {"weight only", [](const std::vector<TD>& v) { return gatedrccb::conv2d(v[0], v[1], {}, 2, 1); },
+                         {x, w}, {false, true}}});
+}
+
+TEST_CASE("conv2d: pointwise and depthwise fast paths agree with the general path, forward and backward") {
+  using gatedrccb::detail::ConvPath;
+  struct FP {
+    const char* name;
+    gatedrccb::Shape x, w;
+    Opt o;
+  };
+  // Sizes big enough for several tiles and several weight-gradient blocks.
+  const std::vector<FP> fps = {{"pointwise 36->64", {2, 36, 20, 33}, {64, 36, 1, 1}, {}},
+                               {"pointwise groups 2", {1, 8, 17, 40}, {6, 4, 1, 1}, {1, 0, 1, 2}},
+                               {"depthwise 3x3", {2, 16, 19, 37}, {16, 1, 3, 3}, {1, 1, 1, 16}},
+                               {"depthwise 3x3 stride 2", {1, 8, 19, 37}, {8, 1, 3, 3}, {2, 1, 1, 8}},
+                               {"depthwise 5x5 x2 multiplier", {1, 4, 12, 13}, {8, 1, 5, 5}, {1, 2, 1, 4}}};
+  for (const auto& f : fps) {
+    CAPTURE(f.name);
+    std::vector<TF> gx, gw, gb, ys;
+    for (auto path : {ConvPath::Auto, ConvPath::General}) {
+      auto xd = gradcheck::uniform(f.x, 1).to_vector();
+      auto wd = gradcheck::uniform(f.w, 2).to_vector();
+      auto bd = gradcheck::uniform({f.w[0]}, 3).to_vector();
+      TF X = TF::from_vector(f.x, std::vector<float>(xd.begin(), xd.end())).requires_grad_();
+      TF W = TF::from_vector(f.w, std::vector<float>(wd.begin(), wd.end())).requires_grad_();
+      TF B = TF::from_vector({f.w[0]}, std::vector<float>(bd.begin(), bd.end())).requires_grad_();
+      TF y = gatedrccb::detail::conv2d_impl(X, W, B, f.o.stride, f.o.padding, f.o.dilation, f.o.groups, path);
+      auto cd = gradcheck::uniform(y.shape(), 4).to_vector();
+      y.backward(TF::from_vector(y.shape(), std::vector<float>(cd.begin(), cd.end())));
+      ys.push_back(y.detach());
+      gx.push_back(X.grad());
+      gw.push_back(W.grad());
+      gb.push_back(B.grad());
+    }
+    auto close = [](const TF& a, const TF& b, double tol) {
+      auto av = a.to_vector(), bv = b.to_vector();
+      REQUIRE(av.size() == bv.size());
+      double worst = 0;
+      for (size_t i = 0; i < av.size(); ++i) worst = std::max(worst, double(std::abs(av[i] - bv[i])) / (1 + std::abs(bv[i])));
+      CHECK(worst < tol);
+    };
+    close(ys[0], ys[1], 1e-5);
+    close(gx[0], gx[1], 1e-5);
+    close(gw[0], gw[1], 1e-4);
+    close(gb[0], gb[1], 1e-4);
+  }
+}
+
+TEST_CASE("conv2d: results are bitwise identical for 1 and 2 threads") {
+  const int saved = gatedrccb::get_num_threads();
+  struct S {
+    gatedrccb::Shape x, w;
+    Opt o;
+  };
+  const std::vector<S> ss = {{{2, 8, 30, 41}, {16, 8, 3, 3}, {1, 1, 1, 1}},
+                             {{1, 16, 40, 70}, {32, 16, 1, 1}, {}},
+                             {{2, 16, 21, 33}, {16, 1, 3, 3}, {1, 1, 1, 16}},
+                             {{1, 3, 64, 80}, {8, 3, 7, 7}, {2, 3, 1, 1}}};
+  for (const auto& s : ss) {
+    std::vector<std::vector<float>> res[2];
+    for (int nt : {1, 2}) {
+      gatedrccb::set_num_threads(nt);
+      gatedrccb::Generator g(9);
+      TF x = TF::randn(s.x, g).requires_grad_(), w = TF::randn(s.w, g).requires_grad_();
+      TF b = TF::randn({s.w[0]}, g).requires_grad_();
+      TF y = gatedrccb::conv2d(x, w, b, s.o.stride, s.o.padding, s.o.dilation, s.o.groups);
+      y.backward(TF::randn(y.shape(), g));
+      res[nt - 1] = {y.to_vector(), x.grad().to_vector(), w.grad().to_vector(), b.grad().to_vector()};
+    }
+    for (size_t k = 0; k < 4; ++k) CHECK(res[0][k] == res[1][k]);
+  }
+  gatedrccb::set_num_threads(saved);
+}
+
+TEST_CASE("conv2d: bad arguments throw with the op name and shapes") {
+  TF x = TF::zeros({1, 3, 32, 32});
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 4, 3, 3})), "conv2d:", "input [1,3,32,32] has 3 channels",
+                 "weight [8,4,3,3] expects 4 (groups=1)");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 1, 3, 3}), {}, 1, 0, 1, 2), "conv2d:", "[8,1,3,3]", "expects 2",
+                 "groups=2");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({7, 1, 3, 3}), {}, 1, 0, 1, 3), "conv2d:", "[7,1,3,3]",
+                 "not divisible by groups=3");
+  CHECK_GR_ERROR(gatedrccb::conv2d(TF::zeros({3, 32, 32}), TF::zeros({8, 3, 3, 3})), "conv2d:", "[3,32,32]", "4-d");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3})), "conv2d:", "[8,3,3]");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3, 3}), TF::zeros({7})), "conv2d:", "bias [7]", "[8]");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3, 3}), {}, 0), "conv2d:", "stride", "[1,3,32,32]");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3, 3}), {}, 1, -1), "conv2d:", "padding");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3, 3}), {}, 1, 0, 0), "conv2d:", "dilation");
+  CHECK_GR_ERROR(gatedrccb::conv2d(x, TF::zeros({8, 3, 3, 3}), {}, 1, 0, 1, 0), "conv2d:", "groups");
+  CHECK_GR_ERROR(gatedrccb::conv2d(TF::zeros({1, 3, 2, 2}), TF::zeros({8, 3, 3, 3})), "conv2d:", "[1,3,2,2]",
+                 "smaller than the dilated kernel");
+}
