@@ -1,0 +1,217 @@
+#pragma once
+// grid_sample(input N×C×H×W, grid N×H_out×W_out×2, mode, padding_mode, align_corners) -> N×C×H_out×W_out, exactly
+// torch.nn.functional.grid_sample (2-D): grid holds normalised (x, y) in [-1, 1], x first;
+//   align_corners = true:  x_pix = (x + 1) / 2 * (W - 1)      (-1 and 1 are the centres of the corner pixels)
+//   align_corners = false: x_pix = ((x + 1) * W - 1) / 2      (-1 and 1 are the outer edges of the corner pixels)
+// Zeros: taps outside the image read 0. Border: the pixel coordinate is clipped to [0, W-1] first, and, as in
+// PyTorch, its derivative is 0 where it was clipped, with the border itself counted as clipped (x <= 0, x >= W-1).
+// Nearest rounds half to even (std::nearbyint, as PyTorch) and has a zero grid gradient.
+//
+// Gradients for input and grid (pose refinement learns through the grid). Both are gathers or per-plane scatters:
+// the input gradient is accumulated per (n, c) plane, serially over the output positions inside a plane; the grid
+// gradient is a sum over channels per output position. No atomics; identical for any thread count.
+#include <cmath>
+#include <vector>
+
+#include "kernels.hpp"
+
+namespace gatedrccb {
+
+enum class SampleMode { Bilinear, Nearest };
+enum class PaddingMode { Zeros, Border };
+
+namespace detail {
+
+// Pixel coordinate of a normalised one, and d(pixel)/d(normalised) (including the clip's 0 where clipped).
+template <class T>
+inline T grid_unnormalize(T g, int64_t size, bool align_corners, PaddingMode pm, T& dcoord) {
+  T x;
+  if (align_corners) {
+    x = (g + T(1)) / T(2) * T(size - 1);
+    dcoord = T(size - 1) / T(2);
+  } else {
+    x = ((g + T(1)) * T(size) - T(1)) / T(2);
+    dcoord = T(size) / T(2);
+  }
+  if (pm == PaddingMode::Border) {
+    if (x <= T(0)) {
+      x = T(0);
+      dcoord = T(0);
+    } else if (x >= T(size - 1)) {
+      x = T(size - 1);
+      dcoord = T(0);
+    }
+  }
+  return x;
+}
+
+// The (up to) four taps of a bilinear sample at pixel coordinate (x, y) in an H×W plane: flat indices (-1 when
+// outside), weights, and the weights' derivatives in x and y.
+template <class T>
+struct BilinearTaps {
+  int64_t idx[4];
+  T w[4], dwx[4], dwy[4];
+};
+
+template <class T>
+inline void bilinear_taps(T x, T y, int64_t H, int64_t W, BilinearTaps<T>& t) {
+  const T fx = std::floor(x), fy = std::floor(y);
+  // PyTorch's form: (x0 + 1 - x) and (x - x0) computed separately, not 1 - ax.
+  const T ax = x - fx, ay = y - fy, bx = (fx + T(1)) - x, by = (fy + T(1)) - y;
+  // Huge or NaN coordinates: every tap is outside (casting them to integers would be undefined).
+  const bool finite = fx > T(-2) && fx < T(W + 1) && fy > T(-2) && fy < T(H + 1);
+  const int64_t x0 = finite ? int64_t(fx) : -2, y0 = finite ? int64_t(fy) : -2;
+  const int64_t xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  t.w[0] = bx * by;
+  t.w[1] = ax * by;
+  t.w[2] = bx * ay;
+  t.w[3] = ax * ay;
+  t.dwx[0] = -by;
+  t.dwx[1] = by;
+  t.dwx[2] = -ay;
+  t.dwx[3] = ay;
+  t.dwy[0] = -bx;
+  t.dwy[1] = -ax;
+  t.dwy[2] = bx;
+  t.dwy[3] = ax;
+  for (int j = 0; j < 4; ++j)
+    t.idx[j] = (xs[j] >= 0 && xs[j] < W && ys[j] >= 0 && ys[j] < H) ? ys[j] * W + xs[j] : -1;
+}
+
+// Flat index of the nearest pixel, or -1 when outside.
+template <class T>
+inline int64_t nearest_tap(T x, T y, int64_t H, int64_t W) {
+  const T rx = std::nearbyint(x), ry = std::nearbyint(y);
+  if (!(rx >= T(0) && rx < T(W) && ry >= T(0) && ry < T(H))) return -1;
+  return int64_t(ry) * W + int64_t(rx);
+}
+
+}  // namespace detail
+
+template <class T>
+Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode mode, PaddingMode padding_mode,
+                      bool align_corners) {
+  const Shape& is = input.shape();
+  const Shape& gs = grid.shape();
+  check(input.dim() == 4, "grid_sample", "input must be N×C×H×W, got ", is);
+  check(grid.dim() == 4 && gs[3] == 2, "grid_sample", "grid must be N×H_out×W_out×2, got ", gs, " (input ", is, ")");
+  check(gs[0] == is[0], "grid_sample", "grid ", gs, " and input ", is, " differ in batch size");
+  check(is[2] > 0 && is[3] > 0, "grid_sample", "input ", is, " has an empty plane");
+  const int64_t N = is[0], C = is[1], H = is[2], W = is[3], Ho = gs[1], Wo = gs[2], P = Ho * Wo;
+  Tensor<T> out = Tensor<T>::empty({N, C, Ho, Wo});
+  const Tensor<T> x = input.detached_contiguous(), gr = grid.detached_contiguous();
+
+  // Pixel coordinates and their derivatives, N×P each (shared by every channel).
+  std::vector<T> px(size_t(N * P)), py(size_t(N * P)), dpx(size_t(N * P)), dpy(size_t(N * P));
+  {
+    const T* g = gr.data();
+    parallel_for(0, N * P, 4096, [&](int64_t a, int64_t b) {
+      for (int64_t i = a; i < b; ++i) {
+        px[size_t(i)] = detail::grid_unnormalize(g[2 * i], W, align_corners, padding_mode, dpx[size_t(i)]);
+        py[size_t(i)] = detail::grid_unnormalize(g[2 * i + 1], H, align_corners, padding_mode, dpy[size_t(i)]);
+      }
+    });
+  }
+  {
+    const T* src = x.data();
+    T* dst = out.data();
+    parallel_for(0, N * C, 1, [&](int64_t p0, int64_t p1) {
+      for (int64_t pl = p0; pl < p1; ++pl) {
+        const int64_t n = pl / C;
+        const T* s = src + pl * H * W;
+        T* o = dst + pl * P;
+        const T* qx = px.data() + n * P;
+        const T* qy = py.data() + n * P;
+        if (mode == SampleMode::Nearest) {
+          for (int64_t i = 0; i < P; ++i) {
+            const int64_t t = detail::nearest_tap(qx[i], qy[i], H, W);
+            o[i] = t < 0 ? T(0) : s[t];
+          }
+        } else {
+          detail::BilinearTaps<T> tp;
+          for (int64_t i = 0; i < P; ++i) {
+            detail::bilinear_taps(qx[i], qy[i], H, W, tp);
+            T v = T(0);
+            for (int j = 0; j < 4; ++j)
+              if (tp.idx[j] >= 0) v += tp.w[j] * s[tp.idx[j]];
+            o[i] = v;
+          }
+        }
+      }
+    });
+  }
+
+  if (autograd::should_record<T>({&input, &grid})) {
+    Tensor<T> xs = grid.requires_grad() && mode == SampleMode::Bilinear ? x.detach() : Tensor<T>();
+    autograd::record<T>(
+        out, "grid_sample", {input, grid},
+        [xs, px, py, dpx, dpy, N, C, H, W, Ho, Wo, P, mode, gs](const Tensor<T>& g, const std::vector<bool>& need) {
+          const Tensor<T> gc = g.detached_contiguous();
+          const T* go = gc.data();
+          Tensor<T> gin, ggrid;
+          if (need[0]) {
+            gin = Tensor<T>::zeros({N, C, H, W});
+            T* d = gin.data();
+            // Per (n, c) plane: a serial scatter over the plane's output positions.
+            parallel_for(0, N * C, 1, [&](int64_t p0, int64_t p1) {
+              for (int64_t pl = p0; pl < p1; ++pl) {
+                const int64_t n = pl / C;
+                T* dp = d + pl * H * W;
+                const T* gp = go + pl * P;
+                const T* qx = px.data() + n * P;
+                const T* qy = py.data() + n * P;
+                if (mode == SampleMode::Nearest) {
+                  for (int64_t i = 0; i < P; ++i) {
+                    const int64_t t = detail::nearest_tap(qx[i], qy[i], H, W);
+                    if (t >= 0) dp[t] += gp[i];
+                  }
+                } else {
+                  detail::BilinearTaps<T> tp;
+                  for (int64_t i = 0; i < P; ++i) {
+                    detail::bilinear_taps(qx[i], qy[i], H, W, tp);
+                    for (int j = 0; j < 4; ++j)
+                      if (tp.idx[j] >= 0) dp[tp.idx[j]] += tp.w[j] * gp[i];
+                  }
+                }
+              }
+            });
+          }
+          if (need[1]) {
+            ggrid = Tensor<T>::zeros(gs);
+            if (mode == SampleMode::Bilinear) {
+              T* d = ggrid.data();
+              const T* src = xs.data();
+              // Per output position: the sum over channels of g * d(sample)/d(x, y).
+              parallel_for(0, N * P, 1024, [&](int64_t a, int64_t b) {
+                detail::BilinearTaps<T> tp;
+                for (int64_t i = a; i < b; ++i) {
+                  const int64_t n = i / P, pi = i % P;
+                  detail::bilinear_taps(px[size_t(i)], py[size_t(i)], H, W, tp);
+                  T sx = T(0), sy = T(0);
+                  for (int64_t c = 0; c < C; ++c) {
+                    const T* s = src + (n * C + c) * H * W;
+                    const T gv = go[(n * C + c) * P + pi];
+                    T vx = T(0), vy = T(0);
+                    for (int j = 0; j < 4; ++j)
+                      if (tp.idx[j] >= 0) {
+                        vx += tp.dwx[j] * s[tp.idx[j]];
+                        vy += tp.dwy[j] * s[tp.idx[j]];
+                      }
+                    sx += gv * vx;
+                    sy += gv * vy;
+                  }
+                  d[2 * i] = sx * dpx[size_t(i)];
+                  d[2 * i + 1] = sy * dpy[size_t(i)];
+                }
+              });
+            }
+          }
+          (void)Ho;
+          (void)Wo;
+          return std::vector<Tensor<T>>{gin, ggrid};
+        });
+  }
+  return out;
+}
+
+}  // namespace gatedrccb
