@@ -1,0 +1,163 @@
+// imaging/gating.hpp + gated_image.hpp: the fitted defaults against the measured samples, the crossovers IMAGING.md
+// requires, value ranges over 0–250 m, dC/dz against central differences, the Tensor ops' gradients, errors.
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include <gatedrccb/imaging/gated_image.hpp>
+#include <gatedrccb/imaging/gating.hpp>
+#include <gatedrccb/imaging/gating_fit.hpp>
+
+#include "gradcheck.hpp"
+
+using namespace gatedrccb;
+using namespace gatedrccb::imaging;
+
+TEST_CASE("defaults: brightest slice 0->1 at 18.2 +- 1.5 m and 1->2 at 73.9 +- 3 m") {
+  const GatingConfig c = GatingConfig::defaults();
+  int n = 0;
+  const auto xs = brightest_crossovers(c, n);
+  REQUIRE(n == 2);
+  CHECK(xs[0].from == 0);
+  CHECK(xs[0].to == 1);
+  CHECK(std::abs(xs[0].z - 18.2) <= 1.5);
+  CHECK(xs[1].from == 1);
+  CHECK(xs[1].to == 2);
+  CHECK(std::abs(xs[1].z - 73.9) <= 3.0);
+  CHECK(brightest_slice(c, 5) == 0);
+  CHECK(brightest_slice(c, 40) == 1);
+  CHECK(brightest_slice(c, 95) == 2);
+}
+
+TEST_CASE("defaults follow the measured samples of reference/gated.md §1.2 (RMS as documented)") {
+  const GatingConfig c = GatingConfig::defaults();
+  double e = 0;
+  for (size_t k = 0; k < 3; ++k)
+    for (size_t i = 0; i < kMeasuredZ.size(); ++i) {
+      const double r = gating_profile(c, int(k), kMeasuredZ[i]) / kDnToUnit - kMeasuredC[k][i];
+      e += r * r;
+    }
+  const double rms = std::sqrt(e / 42.0);
+  CHECK(rms == doctest::Approx(kDefaultFitRmsDn).epsilon(0.01));
+  CHECK(rms < 80.0);
+  // Hand-read points of the table: slice 0 at 3 m ≈ 2050 DN, slice 1 at 50 m ≈ 312 DN, slice 2 at 90 m ≈ 147 DN.
+  CHECK(gating_profile(c, 0, 3) / kDnToUnit == doctest::Approx(2049.9).epsilon(0.05));
+  CHECK(gating_profile(c, 1, 50) / kDnToUnit == doctest::Approx(312.0).epsilon(0.4));
+  CHECK(gating_profile(c, 2, 90) / kDnToUnit == doctest::Approx(147.3).epsilon(0.1));
+}
+
+TEST_CASE("the fitting routine reproduces the stored defaults") {
+  const GatingFit f = fit_gating_defaults(PulseShape::rectangular);
+  const GatingConfig d = GatingConfig::defaults();
+  CHECK(f.rms_dn_all == doctest::Approx(kDefaultFitRmsDn).epsilon(0.01));
+  // The optimum is flat (slice 1's rising edge trades delay against pulse width), and compiler flags change the
+  // last bits of the Nelder-Mead path: the parameters agree to a few metres / per cent, the error to 1 %.
+  for (size_t k = 0; k < 3; ++k) {
+    CHECK(std::abs(f.config.slices[k].delay_m - d.slices[k].delay_m) < 3.0);
+    CHECK(f.config.slices[k].amplitude == doctest::Approx(d.slices[k].amplitude).epsilon(0.05));
+  }
+  int n = 0;
+  const auto xs = brightest_crossovers(f.config, n);
+  CHECK(n == 2);
+  CHECK(std::abs(xs[0].z - 18.2) <= 1.5);
+  CHECK(std::abs(xs[1].z - 73.9) <= 3.0);
+}
+
+TEST_CASE("value ranges over 0–250 m: finite, >= 0, the last gate closes, fog attenuates") {
+  GatingConfig c = GatingConfig::defaults();
+  for (double z = 0; z <= 250; z += 0.25)
+    for (int k = 0; k < 3; ++k) {
+      const double v = gating_profile(c, k, z);
+      CHECK(std::isfinite(v));
+      CHECK(v >= 0);
+    }
+  CHECK(gating_profile(c, 0, 80) == 0);
+  CHECK(gating_profile(c, 2, 200) == 0);
+  CHECK(gating_profile(c, 2, 120) > 0);
+  CHECK(gating_profile(c, 0, 300) == gating_profile(c, 0, 250));  // clamped
+  GatingConfig fog = c;
+  fog.sigma = 0.01;
+  CHECK(gating_profile(fog, 1, 50) == doctest::Approx(gating_profile(c, 1, 50) * std::exp(-1.0)));
+  // Near range stays finite (z0 regulariser).
+  CHECK(gating_profile(c, 0, 0.0) < 1e4);
+}
+
+TEST_CASE("dC_k/dz matches central differences (rectangular, Gaussian pulse, fog, Chebyshev)") {
+  std::vector<GatingConfig> cfgs = {GatingConfig::defaults()};
+  GatingConfig g = GatingConfig::defaults();
+  g.pulse = PulseShape::gaussian;
+  g.slices[0].pulse_m = 4;
+  g.slices[1].pulse_m = 9;
+  g.slices[2].pulse_m = 17;
+  g.sigma = 0.004;
+  cfgs.push_back(g);
+  std::array<std::array<double, 7>, 3> ch = {{{1000, -20, 0.5, 0.01, 0, 0, 0}, {500, 3, -0.1, 0.001, 1e-5, 0, 0},
+                                             {10, 1, 0.01, 0, 0, 1e-8, 1e-11}}};
+  cfgs.push_back(GatingConfig::from_chebyshev(ch));
+  for (const auto& c : cfgs)
+    for (int k = 0; k < 3; ++k)
+      for (double z = 2.3; z < 240; z += 3.7) {
+        double d;
+        const double v = gating_profile(c, k, z, &d);
+        const double h = 1e-5;
+        const double num = (gating_profile(c, k, z + h) - gating_profile(c, k, z - h)) / (2 * h);
+        CHECK(std::abs(d - num) <= 1e-5 * (std::abs(v) + std::abs(d)) + 1e-9);
+      }
+}
+
+TEST_CASE("Chebyshev profiles evaluate the polynomial on metres, clamped to [0.1, 100]") {
+  std::array<std::array<double, 7>, 3> ch{};
+  ch[0] = {1, 2, 0, 0, 0, 0, 0};  // 1 + 2z
+  ch[1] = {0, 0, 1, 0, 0, 0, 0};  // T2 = 2z² − 1
+  const GatingConfig c = GatingConfig::from_chebyshev(ch);
+  CHECK(gating_profile(c, 0, 10) / kDnToUnit == doctest::Approx(21));
+  CHECK(gating_profile(c, 1, 3) / kDnToUnit == doctest::Approx(17));
+  CHECK(gating_profile(c, 0, 150) / kDnToUnit == doctest::Approx(201));  // clamped at 100 m
+}
+
+TEST_CASE("gating_profiles / gated_image forward values") {
+  const GatingConfig c = GatingConfig::defaults();
+  auto z = Tensor<double>::from_vector({1, 1, 1, 3}, {10, 50, 90});
+  auto p = gating_profiles(z, c);
+  CHECK(p.shape() == Shape{1, 3, 1, 3});
+  auto v = p.to_vector();
+  CHECK(v[1 * 3 + 1] == doctest::Approx(gating_profile(c, 1, 50)));
+  auto a = Tensor<double>::from_vector({1, 1, 1, 3}, {0.5, 0.2, 0.0});
+  auto l = Tensor<double>::from_vector({1, 1, 1, 3}, {0.05, 0.1, 2.0});
+  auto img = gated_image(z, a, l, c).to_vector();
+  CHECK(img[0] == doctest::Approx(std::min(1.0, 0.5 * gating_profile(c, 0, 10) + 0.05 + 87.0 / 1023)));
+  CHECK(img[1 * 3 + 1] == doctest::Approx(0.2 * gating_profile(c, 1, 50) + 0.1 + 70.0 / 1023));
+  CHECK(img[2] == 1.0);  // saturation
+}
+
+TEST_CASE("gradients of gating_profiles and gated_image in z, albedo and ambient") {
+  GatingConfig c = GatingConfig::defaults();
+  c.pulse = PulseShape::gaussian;  // smooth everywhere: no kinks for the finite differences
+  c.slices[0].pulse_m = 4, c.slices[1].pulse_m = 9, c.slices[2].pulse_m = 17;
+  auto z = Tensor<double>::from_vector({2, 1, 2, 2}, {5, 12, 20, 33, 47, 61, 75, 88});
+  auto a = Tensor<double>::from_vector({2, 1, 2, 2}, {0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.25, 0.4});
+  auto l1 = Tensor<double>::full({2, 1, 2, 2}, 0.05);
+  auto l3 = Tensor<double>::full({2, 3, 2, 2}, 0.02);
+  gradcheck::Tol tol;
+  tol.atol = 1e-6;
+  tol.rtol = 1e-4;
+  CHECK(gradcheck::check_case({"gating_profiles", [c](const std::vector<gradcheck::TensorD>& x) { return gating_profiles(x[0], c); },
+                               {z}, {}, tol}));
+  CHECK(gradcheck::check_case({"gated_image/1", [c](const std::vector<gradcheck::TensorD>& x) {
+                                 return gated_image(x[0], x[1], x[2], c);
+                               }, {z, a, l1}, {}, tol}));
+  CHECK(gradcheck::check_case({"gated_image/3", [c](const std::vector<gradcheck::TensorD>& x) {
+                                 return gated_image(x[0], x[1], x[2], c);
+                               }, {z, a, l3}, {}, tol}));
+}
+
+TEST_CASE("bad arguments throw with the op name and shapes") {
+  auto z = Tensor<float>::ones({1, 2, 3, 3});
+  CHECK_GR_ERROR(gating_profiles(z), "gating_profiles:", "[1,2,3,3]");
+  auto z1 = Tensor<float>::ones({1, 1, 3, 3});
+  CHECK_GR_ERROR(gated_image(z1, Tensor<float>::ones({1, 1, 3, 2}), z1), "gated_image:", "[1,1,3,2]");
+  CHECK_GR_ERROR(gated_image(z1, z1, Tensor<float>::ones({1, 2, 3, 3})), "gated_image:", "[1,2,3,3]");
+  GatingConfig bad = GatingConfig::defaults();
+  bad.slices[1].gate_m = 0;
+  CHECK_GR_ERROR(gating_profiles(z1, bad), "gating_profiles:", "slice 1");
+}
