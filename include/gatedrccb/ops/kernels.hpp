@@ -132,7 +132,7 @@ Tensor<T> reduce_dims(const Tensor<T>& x, const std::vector<bool>& reduce, Acc i
   const int64_t nr = int64_t(red_sizes.size());
   const int64_t inner = nr ? red_sizes[size_t(nr - 1)] : 1;
   const int64_t istride = nr ? red_strides[size_t(nr - 1)] : 0;
-  const int64_t outer = nr ? nred / inner : 1;
+  const int64_t outer = nr ? (inner ? nred / inner : 0) : 1;  // a size-0 reduced dim: no element to visit
   const int64_t nk = int64_t(kept_sizes.size());
   parallel_for(0, nout, grain_for(std::max<int64_t>(nred, 1)), [&](int64_t j0, int64_t j1) {
     for (int64_t j = j0; j < j1; ++j) {
