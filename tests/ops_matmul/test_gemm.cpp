@@ -116,7 +116,7 @@ TEST_CASE("gemm tiling depends only on the sizes; tiles are aligned") {
         CHECK(t.tm * (t.row_tiles - 1) < m);
         CHECK(t.tn * (t.col_tiles - 1) < n);
         if (t.row_tiles > 1) CHECK(t.tm % 8 == 0);
-        if (t.col_tiles > 1) CHECK(t.tn % 64 == 0);
+        if (t.col_tiles > 1) CHECK(t.tn % 16 == 0);
         if (t.tiles() > 1) CHECK(t.tiles() % 2 == 0);
       }
 }

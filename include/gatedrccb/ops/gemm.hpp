@@ -37,36 +37,32 @@ struct GemmTiling {
   int64_t tiles() const { return row_tiles * col_tiles; }
 };
 
-// Multiply-adds below which one tile does it all (a thread fork costs about as much as this much work).
+// Multiply-adds up to which one tile does it all (a thread fork costs about as much as this much work).
 constexpr int64_t kGemmSerialMacs = int64_t(1) << 18;
-// Work per tile we aim for above that, so that tiles are large enough for Eigen's blocking to run near peak.
-constexpr int64_t kGemmTileMacs = int64_t(1) << 24;
-constexpr int64_t kGemmMaxTiles = 8;
+// Tiles of a larger product. Two equal tiles keep the machine's 2 cores balanced under the static schedule of
+// parallel_for; more tiles only add packing (each tile repacks its whole operand panels: at 1 thread 8 row tiles of
+// a 128×1152·1152×8192 product ran at 0.42× one tile, 2 column tiles at 0.98×; bench_matmul --explore).
+constexpr int64_t kGemmTiles = 2;
+constexpr int64_t kGemmRowMult = 8;   // Eigen's register block along the rows of a row-major C is 4 or 8 rows
+constexpr int64_t kGemmColMult = 16;  // one 16-float AVX-512 register (64 bytes, a cache line)
 
 inline int64_t round_up(int64_t x, int64_t mult) { return (x + mult - 1) / mult * mult; }
 
-// Tiling from the sizes only. An even tile count (when there is more than one) keeps 2 threads balanced.
-// The longer side of C is split: rows in multiples of 8 (Eigen's register block along the rows of a row-major
-// C is 4 or 8), columns in multiples of 64 (a few cache lines, a whole number of 16-float SIMD registers).
+// Tiling from the sizes only. Splitting the rows of C makes every tile repack all of op(B) (k×n); splitting the
+// columns makes every tile repack all of op(A) (m×k). So the rows are split when m >= n (op(B) is the smaller
+// panel), otherwise the columns.
 inline GemmTiling gemm_tiling(int64_t m, int64_t n, int64_t k) {
   GemmTiling t;
   t.tm = m;
   t.tn = n;
   const int64_t macs = m * n * std::max<int64_t>(k, 1);
   if (m <= 0 || n <= 0 || macs <= kGemmSerialMacs) return t;
-  int64_t want = std::clamp<int64_t>((macs + kGemmTileMacs - 1) / kGemmTileMacs, 2, kGemmMaxTiles);
-  want += want & 1;
-  constexpr int64_t row_mult = 8, col_mult = 64;
-  const bool split_rows = m >= n ? m >= 2 * row_mult : n < 2 * col_mult;
-  if (split_rows) {
-    const int64_t most = std::max<int64_t>(1, m / row_mult);
-    int64_t parts = std::min(want, most);
-    t.tm = round_up((m + parts - 1) / parts, row_mult);
+  const bool rows_ok = m >= kGemmTiles * kGemmRowMult, cols_ok = n >= kGemmTiles * kGemmColMult;
+  if (rows_ok && (m >= n || !cols_ok)) {
+    t.tm = round_up((m + kGemmTiles - 1) / kGemmTiles, kGemmRowMult);
     t.row_tiles = (m + t.tm - 1) / t.tm;
-  } else {
-    const int64_t most = std::max<int64_t>(1, n / col_mult);
-    int64_t parts = std::min(want, most);
-    t.tn = round_up((n + parts - 1) / parts, col_mult);
+  } else if (cols_ok) {
+    t.tn = round_up((n + kGemmTiles - 1) / kGemmTiles, kGemmColMult);
     t.col_tiles = (n + t.tn - 1) / t.tn;
   }
   return t;
@@ -123,16 +119,23 @@ void gemm_run_tile(const GemmTiling& t, int64_t idx, bool trans_a, bool trans_b,
             beta, c, ldc);
 }
 
+// The product over an explicit tiling (benchmarks compare tilings with it), tiles spread over the threads.
+template <class T>
+void gemm_tiled(const GemmTiling& t, bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha,
+                const T* a, int64_t lda, const T* b, int64_t ldb, T beta, T* c, int64_t ldc) {
+  if (m <= 0 || n <= 0) return;
+  parallel_for(0, t.tiles(), 1, [&](int64_t s, int64_t e) {
+    for (int64_t idx = s; idx < e; ++idx)
+      gemm_run_tile(t, idx, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+  });
+}
+
 // C = alpha * op(A) op(B) + beta * C (row-major; see the top of this file), tiles spread over the threads.
 template <class T>
 void gemm(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T alpha, const T* a, int64_t lda, const T* b,
           int64_t ldb, T beta, T* c, int64_t ldc) {
   if (m <= 0 || n <= 0) return;
-  const GemmTiling t = gemm_tiling(m, n, k);
-  parallel_for(0, t.tiles(), 1, [&](int64_t s, int64_t e) {
-    for (int64_t idx = s; idx < e; ++idx)
-      gemm_run_tile(t, idx, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
-  });
+  gemm_tiled(gemm_tiling(m, n, k), trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
 }
 
 // The same product, same tiles, run in order on the calling thread (bitwise equal to gemm()).
