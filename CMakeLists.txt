@@ -45,6 +45,7 @@ if(GATEDRCCB_WITH_IO)
   add_library(gatedrccb::io ALIAS gatedrccb_io)
   set_target_properties(gatedrccb_io PROPERTIES EXPORT_NAME io)
   target_link_libraries(gatedrccb_io INTERFACE gatedrccb ${GATEDRCCB_IO_LIBS})
+  target_compile_definitions(gatedrccb_io INTERFACE GATEDRCCB_WITH_IO)
 endif()
 
 # ---- project-internal targets -----------------------------------------------------------------------------------

@@ -1,6 +1,8 @@
 # Each folder tests/<group>/ with .cpp files becomes one doctest executable test_<group>, registered with CTest.
 # Several small executables keep rebuilds local and let the 2 cores build in parallel; every test TU includes only
 # the layer headers it tests. tests/common/ holds the shared doctest main and the gradient-check harness.
+set(GATEDRCCB_TEST_FILTER "" CACHE STRING "Regex: build only the test groups (folders) whose name matches")
+
 add_library(gatedrccb_test_main OBJECT common/doctest_main.cpp)
 target_link_libraries(gatedrccb_test_main PUBLIC doctest::doctest gatedrccb gatedrccb_dev_flags)
 # Tests fill every freshly allocated tensor with NaN, so an op that leaves an element unwritten fails its test.
@@ -12,6 +14,9 @@ foreach(dir IN LISTS gatedrccb_test_groups)
     continue()
   endif()
   get_filename_component(group "${dir}" NAME)
+  if(GATEDRCCB_TEST_FILTER AND NOT group MATCHES "${GATEDRCCB_TEST_FILTER}")
+    continue()
+  endif()
   if(group STREQUAL "common" OR group STREQUAL "package" OR group STREQUAL "fuzz")
     continue()
   endif()
