@@ -43,6 +43,7 @@ struct TensorImpl {
   void refresh() {
     numel = shape_numel(shape);
     contiguous = true;
+    if (numel == 0) return;  // an empty tensor has no layout to get wrong (contiguous_strides skips zero dims)
     int64_t acc = 1;
     for (size_t i = shape.size(); i-- > 0;) {
       if (shape[i] == 1) continue;  // the stride of a size-1 dim never matters
