@@ -1,0 +1,256 @@
+#pragma once
+// Pooling as torch.nn.functional: avg_pool2d, max_pool2d, adaptive_avg_pool2d on (N×)C×H×W.
+// Output sizes follow PyTorch exactly: floor((H + 2p - d·(k-1) - 1 + (ceil_mode ? s-1 : 0)) / s) + 1, and in
+// ceil_mode the last window must start inside the input or the left padding (else it is dropped); padding at most
+// half the kernel. avg_pool2d's divisor: the window clipped to the padded input (count_include_pad) or to the input.
+// max_pool2d routes the gradient to the first maximum of each window (NaN counts as the maximum), as PyTorch.
+// Every plane is computed (and its gradient scattered) by one block, so results do not depend on the thread count.
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <vector>
+
+#include "../core/tensor.hpp"
+
+namespace gatedrccb {
+
+namespace detail {
+
+struct PoolGeom {
+  int64_t planes = 0, H = 0, W = 0, Ho = 0, Wo = 0;
+  int64_t kh = 1, kw = 1, sh = 1, sw = 1, ph = 0, pw = 0, dh = 1, dw = 1;
+  Shape out_shape;
+};
+
+inline int64_t pool_out_size(int64_t in, int64_t k, int64_t s, int64_t p, int64_t d, bool ceil_mode) {
+  const int64_t num = in + 2 * p - d * (k - 1) - 1 + (ceil_mode ? s - 1 : 0);
+  // floor division (num may be negative for a too-small input)
+  int64_t out = (num >= 0 ? num / s : -((-num + s - 1) / s)) + 1;
+  if (ceil_mode && (out - 1) * s >= in + p) --out;
+  return out;
+}
+
+inline PoolGeom pool_geom(const char* op, const Shape& in, Int2 k, Int2 s, Int2 p, Int2 d, bool ceil_mode) {
+  check(in.size() == 3 || in.size() == 4, op, "input must be C×H×W or N×C×H×W, got ", in);
+  check(k.h > 0 && k.w > 0, op, "kernel_size must be positive, got (", k.h, ",", k.w, ") for input ", in);
+  check(s.h > 0 && s.w > 0, op, "stride must be positive, got (", s.h, ",", s.w, ") for input ", in);
+  check(d.h > 0 && d.w > 0, op, "dilation must be positive, got (", d.h, ",", d.w, ") for input ", in);
+  check(p.h >= 0 && p.w >= 0 && p.h <= k.h / 2 && p.w <= k.w / 2, op, "padding (", p.h, ",", p.w,
+        ") must be non-negative and at most half the kernel size (", k.h, ",", k.w, ") for input ", in);
+  PoolGeom g;
+  g.H = in[in.size() - 2];
+  g.W = in[in.size() - 1];
+  check(g.H > 0 && g.W > 0, op, "input ", in, " has an empty plane");
+  g.planes = shape_numel(in) / (g.H * g.W);
+  g.kh = k.h, g.kw = k.w, g.sh = s.h, g.sw = s.w, g.ph = p.h, g.pw = p.w, g.dh = d.h, g.dw = d.w;
+  g.Ho = pool_out_size(g.H, g.kh, g.sh, g.ph, g.dh, ceil_mode);
+  g.Wo = pool_out_size(g.W, g.kw, g.sw, g.pw, g.dw, ceil_mode);
+  if (g.Ho < 1 || g.Wo < 1)
+    fail(op, "input ", in, " is too small for kernel (", k.h, ",", k.w, "), stride (", s.h, ",", s.w, "), padding (",
+         p.h, ",", p.w, "), dilation (", d.h, ",", d.w, "): output would be ", g.Ho, "×", g.Wo);
+  g.out_shape = in;
+  g.out_shape[in.size() - 2] = g.Ho;
+  g.out_shape[in.size() - 1] = g.Wo;
+  return g;
+}
+
+inline int64_t plane_grain(int64_t work_per_plane) { return std::max<int64_t>(1, 16384 / std::max<int64_t>(work_per_plane, 1)); }
+
+// avg_pool2d's window for output (oh, ow): [h0, h1) × [w0, w1) inside the input, and the divisor.
+struct AvgWin {
+  int64_t h0, h1, w0, w1;
+  int64_t div;
+};
+inline AvgWin avg_window(const PoolGeom& g, int64_t oh, int64_t ow, bool count_include_pad) {
+  int64_t h0 = oh * g.sh - g.ph, w0 = ow * g.sw - g.pw;
+  int64_t h1 = std::min(h0 + g.kh, g.H + g.ph), w1 = std::min(w0 + g.kw, g.W + g.pw);
+  const int64_t padded = (h1 - h0) * (w1 - w0);
+  h0 = std::max<int64_t>(h0, 0), w0 = std::max<int64_t>(w0, 0);
+  h1 = std::min(h1, g.H), w1 = std::min(w1, g.W);
+  return {h0, h1, w0, w1, count_include_pad ? padded : (h1 - h0) * (w1 - w0)};
+}
+
+}  // namespace detail
+
+template <class T>
+Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2 padding = 0, bool ceil_mode = false,
+                     bool count_include_pad = true) {
+  check(input.defined(), "avg_pool2d", "input is undefined");
+  const detail::PoolGeom g = detail::pool_geom("avg_pool2d", input.shape(), kernel_size, stride, padding, 1, ceil_mode);
+  Tensor<T> x = input.detached_contiguous();
+  Tensor<T> out = Tensor<T>::empty(g.out_shape);
+  const T* xp = x.data();
+  T* op = out.data();
+  const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
+  parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
+    for (int64_t p = b; p < e; ++p)
+      for (int64_t oh = 0; oh < g.Ho; ++oh)
+        for (int64_t ow = 0; ow < g.Wo; ++ow) {
+          const auto w = detail::avg_window(g, oh, ow, count_include_pad);
+          T s = 0;
+          for (int64_t h = w.h0; h < w.h1; ++h)
+            for (int64_t c = w.w0; c < w.w1; ++c) s += xp[p * HW + h * g.W + c];
+          op[p * L + oh * g.Wo + ow] = s / T(w.div);
+        }
+  });
+  if (autograd::should_record<T>({&input})) {
+    Shape in_shape = input.shape();
+    autograd::record<T>(out, "avg_pool2d", {input}, [g, in_shape, count_include_pad](const Tensor<T>& gout,
+                                                                                      const std::vector<bool>&) {
+      Tensor<T> gy = gout.detached_contiguous();
+      Tensor<T> gx = Tensor<T>::zeros(in_shape);
+      const T* gp = gy.data();
+      T* xp = gx.data();
+      const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
+      parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
+        for (int64_t p = b; p < e; ++p)
+          for (int64_t oh = 0; oh < g.Ho; ++oh)
+            for (int64_t ow = 0; ow < g.Wo; ++ow) {
+              const auto w = detail::avg_window(g, oh, ow, count_include_pad);
+              const T v = gp[p * L + oh * g.Wo + ow] / T(w.div);
+              for (int64_t h = w.h0; h < w.h1; ++h)
+                for (int64_t c = w.w0; c < w.w1; ++c) xp[p * HW + h * g.W + c] += v;
+            }
+      });
+      return std::vector<Tensor<T>>{gx};
+    });
+  }
+  return out;
+}
+
+// stride = kernel_size, as PyTorch's default.
+template <class T>
+Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size) {
+  return avg_pool2d(input, kernel_size, kernel_size);
+}
+
+template <class T>
+Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2 padding = 0, Int2 dilation = 1,
+                     bool ceil_mode = false) {
+  check(input.defined(), "max_pool2d", "input is undefined");
+  const detail::PoolGeom g =
+      detail::pool_geom("max_pool2d", input.shape(), kernel_size, stride, padding, dilation, ceil_mode);
+  Tensor<T> x = input.detached_contiguous();
+  Tensor<T> out = Tensor<T>::empty(g.out_shape);
+  const bool rec = autograd::should_record<T>({&input});
+  const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
+  // Index (within the plane) of each window's maximum, for backward.
+  auto arg = rec ? std::make_shared<std::vector<int32_t>>(size_t(g.planes * L)) : nullptr;
+  check(HW <= std::numeric_limits<int32_t>::max(), "max_pool2d", "input plane of ", input.shape(), " is too large");
+  const T* xp = x.data();
+  T* op = out.data();
+  int32_t* ap = arg ? arg->data() : nullptr;
+  parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
+    for (int64_t p = b; p < e; ++p) {
+      const T* xpl = xp + p * HW;
+      for (int64_t oh = 0; oh < g.Ho; ++oh)
+        for (int64_t ow = 0; ow < g.Wo; ++ow) {
+          T best = -std::numeric_limits<T>::infinity();
+          int64_t at = -1;
+          for (int64_t i = 0; i < g.kh; ++i) {
+            const int64_t h = oh * g.sh - g.ph + i * g.dh;
+            if (h < 0 || h >= g.H) continue;
+            for (int64_t j = 0; j < g.kw; ++j) {
+              const int64_t c = ow * g.sw - g.pw + j * g.dw;
+              if (c < 0 || c >= g.W) continue;
+              const T v = xpl[h * g.W + c];
+              if (at < 0 || v > best || std::isnan(v)) {
+                best = v;
+                at = h * g.W + c;
+              }
+            }
+          }
+          op[p * L + oh * g.Wo + ow] = best;  // -inf (index -1) only for a dilated window that misses the input
+          if (ap) ap[p * L + oh * g.Wo + ow] = int32_t(at);
+        }
+    }
+  });
+  if (rec) {
+    Shape in_shape = input.shape();
+    autograd::record<T>(out, "max_pool2d", {input}, [g, in_shape, arg](const Tensor<T>& gout, const std::vector<bool>&) {
+      Tensor<T> gy = gout.detached_contiguous();
+      Tensor<T> gx = Tensor<T>::zeros(in_shape);
+      const T* gp = gy.data();
+      T* xp = gx.data();
+      const int32_t* ap = arg->data();
+      const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
+      parallel_for(0, g.planes, detail::plane_grain(L), [&](int64_t b, int64_t e) {
+        for (int64_t p = b; p < e; ++p)
+          for (int64_t l = 0; l < L; ++l)
+            if (ap[p * L + l] >= 0) xp[p * HW + ap[p * L + l]] += gp[p * L + l];
+      });
+      return std::vector<Tensor<T>>{gx};
+    });
+  }
+  return out;
+}
+
+// stride = kernel_size, as PyTorch's default.
+template <class T>
+Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size) {
+  return max_pool2d(input, kernel_size, kernel_size);
+}
+
+// Output cell (o) averages input rows [floor(o·H/Ho), ceil((o+1)·H/Ho)), likewise columns (PyTorch's bins,
+// which overlap when H is not a multiple of Ho).
+template <class T>
+Tensor<T> adaptive_avg_pool2d(const Tensor<T>& input, Int2 output_size) {
+  const char* op = "adaptive_avg_pool2d";
+  check(input.defined(), op, "input is undefined");
+  const Shape& in = input.shape();
+  check(in.size() == 3 || in.size() == 4, op, "input must be C×H×W or N×C×H×W, got ", in);
+  check(output_size.h > 0 && output_size.w > 0, op, "output_size must be positive, got (", output_size.h, ",",
+        output_size.w, ") for input ", in);
+  const int64_t H = in[in.size() - 2], W = in[in.size() - 1], Ho = output_size.h, Wo = output_size.w;
+  check(H > 0 && W > 0, op, "input ", in, " has an empty plane");
+  const int64_t planes = shape_numel(in) / (H * W), L = Ho * Wo, HW = H * W;
+  Shape out_shape = in;
+  out_shape[in.size() - 2] = Ho;
+  out_shape[in.size() - 1] = Wo;
+  Tensor<T> x = input.detached_contiguous();
+  Tensor<T> out = Tensor<T>::empty(out_shape);
+  auto lo = [](int64_t o, int64_t n_in, int64_t n_out) { return (o * n_in) / n_out; };
+  auto hi = [](int64_t o, int64_t n_in, int64_t n_out) { return ((o + 1) * n_in + n_out - 1) / n_out; };
+  const T* xp = x.data();
+  T* opp = out.data();
+  parallel_for(0, planes, detail::plane_grain(HW + L), [&](int64_t b, int64_t e) {
+    for (int64_t p = b; p < e; ++p)
+      for (int64_t oh = 0; oh < Ho; ++oh) {
+        const int64_t h0 = lo(oh, H, Ho), h1 = hi(oh, H, Ho);
+        for (int64_t ow = 0; ow < Wo; ++ow) {
+          const int64_t w0 = lo(ow, W, Wo), w1 = hi(ow, W, Wo);
+          T s = 0;
+          for (int64_t h = h0; h < h1; ++h)
+            for (int64_t c = w0; c < w1; ++c) s += xp[p * HW + h * W + c];
+          opp[p * L + oh * Wo + ow] = s / T((h1 - h0) * (w1 - w0));
+        }
+      }
+  });
+  if (autograd::should_record<T>({&input})) {
+    autograd::record<T>(out, op, {input}, [in, planes, H, W, Ho, Wo, lo, hi](const Tensor<T>& gout,
+                                                                          const std::vector<bool>&) {
+      Tensor<T> gy = gout.detached_contiguous();
+      Tensor<T> gx = Tensor<T>::zeros(in);
+      const T* gp = gy.data();
+      T* xp = gx.data();
+      const int64_t L = Ho * Wo, HW = H * W;
+      parallel_for(0, planes, detail::plane_grain(HW + L), [&](int64_t b, int64_t e) {
+        for (int64_t p = b; p < e; ++p)
+          for (int64_t oh = 0; oh < Ho; ++oh) {
+            const int64_t h0 = lo(oh, H, Ho), h1 = hi(oh, H, Ho);
+            for (int64_t ow = 0; ow < Wo; ++ow) {
+              const int64_t w0 = lo(ow, W, Wo), w1 = hi(ow, W, Wo);
+              const T v = gp[p * L + oh * Wo + ow] / T((h1 - h0) * (w1 - w0));
+              for (int64_t h = h0; h < h1; ++h)
+                for (int64_t c = w0; c < w1; ++c) xp[p * HW + h * W + c] += v;
+            }
+          }
+      });
+      return std::vector<Tensor<T>>{gx};
+    });
+  }
+  return out;
+}
+
+}  // namespace gatedrccb
