@@ -1,0 +1,507 @@
+#pragma once
+// group_correlation: CREStereo's adaptive group correlation lookup (AGCL, reference/crestereo.md §2), fused.
+//
+//   left N×C×H×W, right N×C×H_r×W_r, flow N×2×H×W (x, y in pixels: where in `right` pixel p matches),
+//   offsets N×2K×H×W or undefined (channel 2k = x, 2k+1 = y of candidate k), window rows×cols (odd) with dilation.
+//   -> N×(G·K)×H×W, channel g·K + k, candidate k = (dy + rows/2)·cols + (dx + cols/2) (dy outer), shift
+//   (dx, dy)·dilation. Each value is the mean over group g's C/G channels (contiguous chunks) of left(p)·right(q).
+//   Sample:        q = p + flow(p) + shift_k + offset_k(p), bilinear, zero outside, integer coords = pixel centres.
+//   WarpThenShift: w = right warped by the flow (bilinear, zero outside), edge-replicated; q = clamp(p + shift_k)
+//                  on w (the 1/4-level "iterative" mode; offsets must be undefined; H_r×W_r = H×W).
+//
+// Memory layout (chosen by measurement, bench/bench_correlation.cpp; figures in bench/README.md): the kernels work
+// on channels-last (N×P×C) copies of left and right. In NCHW every bilinear tap of one pixel is C loads H·W
+// elements apart, and a pixel-vectorised NCHW kernel needs 4 gathers per (channel, candidate, 16 pixels), which
+// measured several times slower than the whole channels-last path. Channels-last makes each tap one contiguous
+// C-vector, so the lookup becomes four dot products per (pixel, candidate, group),
+//   out = (1/C_g) Σ_j w_j (Σ_{c∈g} L[p,c] R[tap_j, c]),
+// with the left vector hot in registers/L1 and consecutive pixels reusing the same right rows from L2. The two
+// transposes cost one extra pass over left and right each, which is less than the gather penalty they remove.
+// The same dot products give the flow/offset gradients (dw_j/dq · D_j), so the backward needs no second look-up.
+//
+// Determinism: every output and every left/flow/offset gradient is written by the one block that owns its pixel.
+// The right gradient is a scatter (many (pixel, candidate, tap) hit one right pixel); it is done as a gather:
+// the taps are bucketed by their target right pixel with a counting sort in sample order, and each right pixel
+// then sums its bucket in that fixed order. No atomics; bitwise identical for any thread count.
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "grid_sample.hpp"
+#include "kernels.hpp"
+
+namespace gatedrccb {
+
+struct CorrelationWindow {
+  int64_t rows = 1, cols = 9, dilation = 1;
+};
+enum class CorrelationMode { Sample, WarpThenShift };
+
+namespace detail {
+
+template <class T>
+constexpr int kCorrLanes = int(64 / sizeof(T));  // one 512-bit vector
+
+// N×C×P -> N×P×C (and back), tiled so that both sides stream.
+template <class T>
+void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
+  constexpr int64_t TP = 64;
+  const int64_t pb = (P + TP - 1) / TP;
+  parallel_for(0, N * pb, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) {
+      const int64_t n = b / pb, p0 = (b % pb) * TP, p1 = std::min(P, p0 + TP);
+      const T* s = src + n * C * P;
+      T* d = dst + n * P * C;
+      for (int64_t c0 = 0; c0 < C; c0 += 16) {
+        const int64_t c1 = std::min(C, c0 + 16);
+        for (int64_t p = p0; p < p1; ++p)
+          for (int64_t c = c0; c < c1; ++c) d[p * C + c] = s[c * P + p];
+      }
+    }
+  });
+}
+template <class T>
+void from_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
+  constexpr int64_t TP = 64;
+  const int64_t pb = (P + TP - 1) / TP;
+  parallel_for(0, N * pb, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) {
+      const int64_t n = b / pb, p0 = (b % pb) * TP, p1 = std::min(P, p0 + TP);
+      const T* s = src + n * P * C;
+      T* d = dst + n * C * P;
+      for (int64_t c0 = 0; c0 < C; c0 += 16) {
+        const int64_t c1 = std::min(C, c0 + 16);
+        for (int64_t c = c0; c < c1; ++c)
+          for (int64_t p = p0; p < p1; ++p) d[c * P + p] = s[p * C + c];
+      }
+    }
+  });
+}
+
+template <class T>
+inline T lane_sum(const T* acc) {
+  T s = T(0);
+  for (int l = 0; l < kCorrLanes<T>; ++l) s += acc[l];
+  return s;
+}
+
+// D[j] = Σ_{c<n} a[c]·b_j[c], j = 0..3 (fixed lane-blocked order).
+template <class T>
+inline void dot4(const T* a, const T* const* b, int64_t n, T* D) {
+  constexpr int L = kCorrLanes<T>;
+  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
+  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
+  int64_t c = 0;
+  for (; c + L <= n; c += L)
+    for (int l = 0; l < L; ++l) {
+      const T av = a[c + l];
+      acc0[l] += av * b0[c + l];
+      acc1[l] += av * b1[c + l];
+      acc2[l] += av * b2[c + l];
+      acc3[l] += av * b3[c + l];
+    }
+  D[0] = lane_sum(acc0), D[1] = lane_sum(acc1), D[2] = lane_sum(acc2), D[3] = lane_sum(acc3);
+  for (; c < n; ++c) {
+    D[0] += a[c] * b0[c], D[1] += a[c] * b1[c], D[2] += a[c] * b2[c], D[3] += a[c] * b3[c];
+  }
+}
+
+template <class T>
+inline T dot1(const T* a, const T* b, int64_t n) {
+  constexpr int L = kCorrLanes<T>;
+  T acc[L] = {};
+  int64_t c = 0;
+  for (; c + L <= n; c += L)
+    for (int l = 0; l < L; ++l) acc[l] += a[c + l] * b[c + l];
+  T s = lane_sum(acc);
+  for (; c < n; ++c) s += a[c] * b[c];
+  return s;
+}
+
+// Same as dot4, and at once out[c] += Σ_j w_j b_j[c] · a_scale (the left-gradient accumulation of the backward).
+template <class T>
+inline void dot4_axpy(const T* a, const T* const* b, const T* w, T a_scale, int64_t n, T* D, T* out) {
+  constexpr int L = kCorrLanes<T>;
+  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
+  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
+  const T w0 = w[0] * a_scale, w1 = w[1] * a_scale, w2 = w[2] * a_scale, w3 = w[3] * a_scale;
+  int64_t c = 0;
+  for (; c + L <= n; c += L)
+    for (int l = 0; l < L; ++l) {
+      const T av = a[c + l], r0 = b0[c + l], r1 = b1[c + l], r2 = b2[c + l], r3 = b3[c + l];
+      acc0[l] += av * r0;
+      acc1[l] += av * r1;
+      acc2[l] += av * r2;
+      acc3[l] += av * r3;
+      out[c + l] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
+    }
+  D[0] = lane_sum(acc0), D[1] = lane_sum(acc1), D[2] = lane_sum(acc2), D[3] = lane_sum(acc3);
+  for (; c < n; ++c) {
+    const T av = a[c], r0 = b0[c], r1 = b1[c], r2 = b2[c], r3 = b3[c];
+    D[0] += av * r0, D[1] += av * r1, D[2] += av * r2, D[3] += av * r3;
+    out[c] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
+  }
+}
+
+// Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto `targets` rows of a
+// channels-last buffer dst (targets × C). taps(s, tgt[4], w[4]) gives a sample's target rows (-1: none) and
+// weights; add(dst_row, s, w) adds sample s's contribution with weight w to one row. Each row sums its taps in
+// increasing (sample, tap) order whatever the thread count.
+template <class T, class Taps, class Add>
+void gather_scatter(int64_t S, int64_t targets, int64_t C, T* dst, const Taps& taps, const Add& add) {
+  const int64_t E = 4 * S;
+  std::vector<int64_t> tgt(static_cast<size_t>(E));
+  std::vector<T> wt(static_cast<size_t>(E));
+  parallel_for(0, S, 4096, [&](int64_t a, int64_t b) {
+    for (int64_t s = a; s < b; ++s) taps(s, tgt.data() + 4 * s, wt.data() + 4 * s);
+  });
+  std::vector<int64_t> start(size_t(targets + 1), 0);
+  for (int64_t e = 0; e < E; ++e)
+    if (tgt[size_t(e)] >= 0) ++start[size_t(tgt[size_t(e)] + 1)];
+  for (int64_t t = 0; t < targets; ++t) start[size_t(t + 1)] += start[size_t(t)];
+  std::vector<int64_t> order(static_cast<size_t>(start[size_t(targets)]));
+  {
+    std::vector<int64_t> pos(start.begin(), start.end() - 1);
+    for (int64_t e = 0; e < E; ++e) {
+      const int64_t t = tgt[size_t(e)];
+      if (t >= 0) order[size_t(pos[size_t(t)]++)] = e;
+    }
+  }
+  parallel_for(0, targets, std::max<int64_t>(1, 16384 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
+    for (int64_t t = a; t < b; ++t) {
+      T* row = dst + t * C;
+      std::fill_n(row, C, T(0));
+      for (int64_t i = start[size_t(t)]; i < start[size_t(t + 1)]; ++i) {
+        const int64_t e = order[size_t(i)];
+        add(row, e / 4, wt[size_t(e)]);
+      }
+    }
+  });
+}
+
+// Problem description shared by forward and backward.
+struct CorrGeom {
+  int64_t N, C, H, W, Hr, Wr, G, Cg, K, rows, cols, dil;
+  bool has_off;
+  int64_t P() const { return H * W; }
+  int64_t Pr() const { return Hr * Wr; }
+  int64_t dx(int64_t k) const { return (k % cols - cols / 2) * dil; }
+  int64_t dy(int64_t k) const { return (k / cols - rows / 2) * dil; }
+  int64_t row_grain() const { return std::max<int64_t>(1, 262144 / std::max<int64_t>(W * K * C, 1)); }
+};
+
+// Sample mode: bilinear taps of candidate k at pixel p of image n (indices into the channels-last right, rows).
+template <class T>
+inline void corr_sample_taps(const CorrGeom& g, const T* flow, const T* off, int64_t n, int64_t p, int64_t k,
+                             BilinearTaps<T>& tp) {
+  const int64_t P = g.P(), y = p / g.W, x = p % g.W;
+  T qx = T(x) + flow[(n * 2 + 0) * P + p] + T(g.dx(k));
+  T qy = T(y) + flow[(n * 2 + 1) * P + p] + T(g.dy(k));
+  if (g.has_off) {
+    qx += off[(n * 2 * g.K + 2 * k) * P + p];
+    qy += off[(n * 2 * g.K + 2 * k + 1) * P + p];
+  }
+  bilinear_taps(qx, qy, g.Hr, g.Wr, tp);
+}
+
+// WarpThenShift: taps of the warp at pixel p (q = p + flow(p) in an H×W right image).
+template <class T>
+inline void corr_warp_taps(const CorrGeom& g, const T* flow, int64_t n, int64_t p, BilinearTaps<T>& tp) {
+  const int64_t P = g.P(), y = p / g.W, x = p % g.W;
+  bilinear_taps(T(x) + flow[(n * 2 + 0) * P + p], T(y) + flow[(n * 2 + 1) * P + p], g.Hr, g.Wr, tp);
+}
+
+// Pixel of the edge-replicated shift: clamp(p + shift_k).
+inline int64_t corr_shift_pixel(const CorrGeom& g, int64_t p, int64_t k) {
+  const int64_t y = std::clamp<int64_t>(p / g.W + g.dy(k), 0, g.H - 1);
+  const int64_t x = std::clamp<int64_t>(p % g.W + g.dx(k), 0, g.W - 1);
+  return y * g.W + x;
+}
+
+inline void corr_validate(const Shape& ls, const Shape& rs, const Shape& fs, const Shape* os, CorrelationWindow w,
+                          int64_t groups, CorrelationMode mode) {
+  const char* op = "group_correlation";
+  check(ls.size() == 4, op, "left must be N×C×H×W, got ", ls);
+  check(rs.size() == 4, op, "right must be N×C×H_r×W_r, got ", rs, " (left ", ls, ")");
+  check(rs[0] == ls[0] && rs[1] == ls[1], op, "right ", rs, " must have left ", ls, "'s batch size and channels");
+  check(groups >= 1 && ls[1] % groups == 0, op, "left ", ls, " has C=", ls[1], " channels, not divisible by groups=",
+        groups);
+  check(w.rows >= 1 && w.cols >= 1 && w.rows % 2 == 1 && w.cols % 2 == 1, op, "window must have odd rows and cols, got ",
+        w.rows, "x", w.cols);
+  check(w.dilation >= 1, op, "window dilation must be >= 1, got ", w.dilation);
+  const int64_t K = w.rows * w.cols;
+  check(fs == Shape{ls[0], 2, ls[2], ls[3]}, op, "flow must be N×2×H×W = ", Shape{ls[0], 2, ls[2], ls[3]}, ", got ", fs,
+        " (left ", ls, ")");
+  if (mode == CorrelationMode::WarpThenShift) {
+    check(os == nullptr, op, "offsets ", os ? *os : Shape{}, " given in WarpThenShift mode; they must be undefined");
+    check(rs[2] == ls[2] && rs[3] == ls[3], op, "WarpThenShift needs right ", rs, " of left ", ls, "'s size");
+  } else {
+    check(rs[2] > 0 && rs[3] > 0, op, "right ", rs, " has an empty plane");
+    if (os)
+      check(*os == Shape{ls[0], 2 * K, ls[2], ls[3]}, op, "offsets must be N×2K×H×W = ",
+            Shape{ls[0], 2 * K, ls[2], ls[3]}, " for a ", w.rows, "x", w.cols, " window, got ", *os, " (left ", ls, ")");
+  }
+}
+
+}  // namespace detail
+
+template <class T>
+Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const Tensor<T>& flow,
+                            const Tensor<T>& offsets, CorrelationWindow window, int64_t groups, CorrelationMode mode) {
+  check(left.defined() && right.defined() && flow.defined(), "group_correlation", "left, right and flow must be defined");
+  const Shape os = offsets.defined() ? offsets.shape() : Shape{};
+  detail::corr_validate(left.shape(), right.shape(), flow.shape(), offsets.defined() ? &os : nullptr, window, groups,
+                        mode);
+  const Shape& ls = left.shape();
+  detail::CorrGeom geo{ls[0], ls[1], ls[2], ls[3], right.size(2), right.size(3), groups, ls[1] / groups,
+                       window.rows * window.cols, window.rows, window.cols, window.dilation, offsets.defined()};
+  const int64_t N = geo.N, C = geo.C, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G, Cg = geo.Cg;
+  const bool sample = mode == CorrelationMode::Sample;
+
+  Tensor<T> out = Tensor<T>::empty({N, G * K, geo.H, geo.W});
+  const Tensor<T> fl = flow.detached_contiguous();
+  const Tensor<T> of = offsets.defined() ? offsets.detached_contiguous() : Tensor<T>();
+  // Channels-last copies (N×P×C); in WarpThenShift `rc` holds the right image and `wc` the warped one.
+  Tensor<T> lc = Tensor<T>::empty({N, P, C}), rc = Tensor<T>::empty({N, Pr, C}), wc;
+  detail::to_channels_last(left.detached_contiguous().data(), lc.data(), N, C, P);
+  detail::to_channels_last(right.detached_contiguous().data(), rc.data(), N, C, Pr);
+  std::vector<T> zero(size_t(C), T(0));
+  const T* L = lc.data();
+  const T* R = rc.data();
+  const T* F = fl.data();
+  const T* O = of.defined() ? of.data() : nullptr;
+  T* Y = out.data();
+
+  if (!sample) {
+    // Warp: wc[n, p] = Σ_j w_j right[n, tap_j] (zero outside).
+    wc = Tensor<T>::empty({N, P, C});
+    T* Wd = wc.data();
+    parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
+      detail::BilinearTaps<T> tp;
+      for (int64_t i = a; i < b; ++i) {
+        const int64_t n = i / P, p = i % P;
+        detail::corr_warp_taps(geo, F, n, p, tp);
+        T* d = Wd + i * C;
+        std::fill_n(d, C, T(0));
+        for (int j = 0; j < 4; ++j) {
+          if (tp.idx[j] < 0) continue;
+          const T* r = R + (n * Pr + tp.idx[j]) * C;
+          const T wj = tp.w[j];
+          for (int64_t c = 0; c < C; ++c) d[c] += wj * r[c];
+        }
+      }
+    });
+  }
+
+  parallel_for(0, N * geo.H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
+    detail::BilinearTaps<T> tp;
+    const T* taps[4];
+    T D[4];
+    for (int64_t r = r0; r < r1; ++r) {
+      const int64_t n = r / geo.H;
+      for (int64_t p = (r % geo.H) * geo.W; p < (r % geo.H + 1) * geo.W; ++p) {
+        const T* lp = L + (n * P + p) * C;
+        T* yp = Y + n * G * K * P + p;
+        for (int64_t k = 0; k < K; ++k) {
+          if (sample) {
+            detail::corr_sample_taps(geo, F, O, n, p, k, tp);
+            for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+            for (int64_t g = 0; g < G; ++g) {
+              const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
+              detail::dot4(lp + g * Cg, tg, Cg, D);
+              yp[(g * K + k) * P] = (tp.w[0] * D[0] + tp.w[1] * D[1] + tp.w[2] * D[2] + tp.w[3] * D[3]) / T(Cg);
+            }
+          } else {
+            const T* wq = wc.data() + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
+            for (int64_t g = 0; g < G; ++g) yp[(g * K + k) * P] = detail::dot1(lp + g * Cg, wq + g * Cg, Cg) / T(Cg);
+          }
+        }
+      }
+    }
+  });
+
+  if (autograd::should_record<T>({&left, &right, &flow, &offsets})) {
+    Tensor<T> wsave = wc;  // WarpThenShift: the warped map (channels-last), reused by the backward
+    autograd::record<T>(
+        out, "group_correlation", {left, right, flow, offsets},
+        [geo, lc, rc, fl, of, wsave, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
+          const int64_t N = geo.N, C = geo.C, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G, Cg = geo.Cg;
+          const Tensor<T> go = gout.detached_contiguous();
+          const T* GO = go.data();
+          const T* L = lc.data();
+          const T* R = rc.data();
+          const T* F = fl.data();
+          const T* O = of.defined() ? of.data() : nullptr;
+          std::vector<T> zero(size_t(C), T(0));
+          Tensor<T> gleft, gright, gflow, goff;
+          Tensor<T> glc = need[0] ? Tensor<T>::zeros({N, P, C}) : Tensor<T>();
+          Tensor<T> grc = need[1] ? Tensor<T>::empty({N, Pr, C}) : Tensor<T>();
+          if (need[2]) gflow = Tensor<T>::empty({N, 2, geo.H, geo.W});
+          if (need[3]) goff = Tensor<T>::empty({N, 2 * K, geo.H, geo.W});
+          // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g
+          auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[((n * G + g) * K + k) * P + p] / T(Cg); };
+
+          if (sample) {
+            // Pass 1, per pixel: left gradient, and flow/offset gradients from the same four dot products.
+            if (need[0] || need[2] || need[3]) {
+              parallel_for(0, N * geo.H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
+                detail::BilinearTaps<T> tp;
+                const T* taps[4];
+                T D[4];
+                std::vector<T> scratch(static_cast<size_t>(C));
+                for (int64_t r = r0; r < r1; ++r) {
+                  const int64_t n = r / geo.H;
+                  for (int64_t p = (r % geo.H) * geo.W; p < (r % geo.H + 1) * geo.W; ++p) {
+                    const T* lp = L + (n * P + p) * C;
+                    T* gl = need[0] ? glc.data() + (n * P + p) * C : scratch.data();
+                    T gfx = T(0), gfy = T(0);
+                    for (int64_t k = 0; k < K; ++k) {
+                      detail::corr_sample_taps(geo, F, O, n, p, k, tp);
+                      for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+                      T gqx = T(0), gqy = T(0);
+                      for (int64_t g = 0; g < G; ++g) {
+                        const T a = coef(n, g, k, p);
+                        const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
+                        detail::dot4_axpy(lp + g * Cg, tg, tp.w, a, Cg, D, gl + g * Cg);
+                        gqx += a * (tp.dwx[0] * D[0] + tp.dwx[1] * D[1] + tp.dwx[2] * D[2] + tp.dwx[3] * D[3]);
+                        gqy += a * (tp.dwy[0] * D[0] + tp.dwy[1] * D[1] + tp.dwy[2] * D[2] + tp.dwy[3] * D[3]);
+                      }
+                      if (need[3]) {
+                        goff.data()[(n * 2 * K + 2 * k) * P + p] = gqx;
+                        goff.data()[(n * 2 * K + 2 * k + 1) * P + p] = gqy;
+                      }
+                      gfx += gqx;
+                      gfy += gqy;
+                    }
+                    if (need[2]) {
+                      gflow.data()[(n * 2 + 0) * P + p] = gfx;
+                      gflow.data()[(n * 2 + 1) * P + p] = gfy;
+                    }
+                  }
+                }
+              });
+            }
+            // Pass 2: right gradient, gathered per right pixel from the bucketed taps of all (n, p, k).
+            if (need[1]) {
+              detail::gather_scatter<T>(
+                  N * P * K, N * Pr, C, grc.data(),
+                  [&](int64_t s, int64_t* tgt, T* w) {
+                    const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
+                    detail::BilinearTaps<T> tp;
+                    detail::corr_sample_taps(geo, F, O, n, p, k, tp);
+                    for (int j = 0; j < 4; ++j) {
+                      tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
+                      w[j] = tp.w[j];
+                    }
+                  },
+                  [&](T* row, int64_t s, T w) {
+                    const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
+                    const T* lp = L + np * C;
+                    for (int64_t g = 0; g < G; ++g) {
+                      const T a = w * coef(n, g, k, p);
+                      T* rg = row + g * Cg;
+                      const T* lg = lp + g * Cg;
+                      for (int64_t c = 0; c < Cg; ++c) rg[c] += a * lg[c];
+                    }
+                  });
+            }
+          } else {
+            const T* Wd = wsave.data();
+            // Left gradient: Σ_k a_k(p) · warped[clamp(p + shift_k)].
+            if (need[0]) {
+              parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(K * C, 1)), [&](int64_t a, int64_t b) {
+                for (int64_t i = a; i < b; ++i) {
+                  const int64_t n = i / P, p = i % P;
+                  T* gl = glc.data() + i * C;
+                  for (int64_t k = 0; k < K; ++k) {
+                    const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
+                    for (int64_t g = 0; g < G; ++g) {
+                      const T a = coef(n, g, k, p);
+                      for (int64_t c = g * Cg; c < (g + 1) * Cg; ++c) gl[c] += a * wq[c];
+                    }
+                  }
+                }
+              });
+            }
+            if (need[1] || need[2]) {
+              // Gradient of the warped map, gathered: the pixels p with clamp(p + shift_k) = q form a rectangle.
+              Tensor<T> gwc = Tensor<T>::zeros({N, P, C});
+              T* GW = gwc.data();
+              const int64_t H = geo.H, W = geo.W;
+              auto range = [](int64_t q, int64_t d, int64_t size, int64_t& lo, int64_t& hi) {
+                lo = q == 0 ? 0 : q - d;
+                hi = q == size - 1 ? size - 1 : q - d;
+                lo = std::max<int64_t>(lo, 0);
+                hi = std::min<int64_t>(hi, size - 1);
+              };
+              parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(K * C, 1)), [&](int64_t a, int64_t b) {
+                for (int64_t i = a; i < b; ++i) {
+                  const int64_t n = i / P, q = i % P, qy = q / W, qx = q % W;
+                  T* gw = GW + i * C;
+                  for (int64_t k = 0; k < K; ++k) {
+                    int64_t y0, y1, x0, x1;
+                    range(qy, geo.dy(k), H, y0, y1);
+                    range(qx, geo.dx(k), W, x0, x1);
+                    for (int64_t y = y0; y <= y1; ++y)
+                      for (int64_t x = x0; x <= x1; ++x) {
+                        const int64_t p = y * W + x;
+                        const T* lp = L + (n * P + p) * C;
+                        for (int64_t g = 0; g < G; ++g) {
+                          const T a = coef(n, g, k, p);
+                          for (int64_t c = g * Cg; c < (g + 1) * Cg; ++c) gw[c] += a * lp[c];
+                        }
+                      }
+                  }
+                }
+              });
+              if (need[2]) {
+                parallel_for(0, N * P, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
+                  detail::BilinearTaps<T> tp;
+                  const T* taps[4];
+                  T D[4];
+                  for (int64_t i = a; i < b; ++i) {
+                    const int64_t n = i / P, p = i % P;
+                    detail::corr_warp_taps(geo, F, n, p, tp);
+                    for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+                    detail::dot4(GW + i * C, taps, C, D);
+                    gflow.data()[(n * 2 + 0) * P + p] =
+                        tp.dwx[0] * D[0] + tp.dwx[1] * D[1] + tp.dwx[2] * D[2] + tp.dwx[3] * D[3];
+                    gflow.data()[(n * 2 + 1) * P + p] =
+                        tp.dwy[0] * D[0] + tp.dwy[1] * D[1] + tp.dwy[2] * D[2] + tp.dwy[3] * D[3];
+                  }
+                });
+              }
+              if (need[1]) {
+                detail::gather_scatter<T>(
+                    N * P, N * Pr, C, grc.data(),
+                    [&](int64_t s, int64_t* tgt, T* w) {
+                      const int64_t n = s / P, p = s % P;
+                      detail::BilinearTaps<T> tp;
+                      detail::corr_warp_taps(geo, F, n, p, tp);
+                      for (int j = 0; j < 4; ++j) {
+                        tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
+                        w[j] = tp.w[j];
+                      }
+                    },
+                    [&](T* row, int64_t s, T w) {
+                      const T* gw = GW + s * C;
+                      for (int64_t c = 0; c < C; ++c) row[c] += w * gw[c];
+                    });
+              }
+            }
+          }
+          if (need[0]) {
+            gleft = Tensor<T>::empty({N, C, geo.H, geo.W});
+            detail::from_channels_last(glc.data(), gleft.data(), N, C, P);
+          }
+          if (need[1]) {
+            gright = Tensor<T>::empty({N, C, geo.Hr, geo.Wr});
+            detail::from_channels_last(grc.data(), gright.data(), N, C, Pr);
+          }
+          return std::vector<Tensor<T>>{gleft, gright, gflow, goff};
+        });
+  }
+  return out;
+}
+
+}  // namespace gatedrccb

@@ -1,0 +1,102 @@
+// convex_upsample: the §8 constant-flow check, agreement with the direct oracle and with the composed reference
+// (softmax + unfold + sum), gradients for flow and mask, thread determinism, bad arguments.
+#include <doctest/doctest.h>
+
+#include <gatedrccb/core.hpp>
+#include <gatedrccb/ops/arithmetic.hpp>
+#include <gatedrccb/ops/convex_upsample.hpp>
+#include <gatedrccb/ops/correlation_reference.hpp>
+
+#include "corr_oracle.hpp"
+#include "gradcheck.hpp"
+
+using gatedrccb::Tensor;
+using TD = Tensor<double>;
+
+TEST_CASE("CREStereo §8: a constant flow c comes out as f·c inside and is pulled towards 0 at the border") {
+  const int64_t f = 4, H = 3, W = 4;
+  TD flow = TD::full({1, 2, H, W}, 1.5);
+  TD mask = gradcheck::uniform({1, 9 * f * f, H, W}, 5, -3, 3);
+  auto O = oracle::img(gatedrccb::convex_upsample(flow, mask, f));
+  for (int64_t c = 0; c < 2; ++c)
+    for (int64_t y = 0; y < f * H; ++y)
+      for (int64_t x = 0; x < f * W; ++x) {
+        const bool border = y < f || y >= f * (H - 1) || x < f || x >= f * (W - 1);
+        if (border)
+          CHECK(O.at(0, c, y, x) < 6.0 - 1e-6);
+        else
+          CHECK(O.at(0, c, y, x) == doctest::Approx(6.0).epsilon(1e-14));
+        CHECK(O.at(0, c, y, x) > 0);
+      }
+}
+
+TEST_CASE("convex_upsample agrees with the oracle and the composed reference") {
+  for (int64_t f : {1, 2, 4}) {
+    CAPTURE(f);
+    TD flow = gradcheck::uniform({2, 2, 3, 5}, 10 + f, -4, 4), mask = gradcheck::uniform({2, 9 * f * f, 3, 5}, 20 + f, -3, 3);
+    TD got = gatedrccb::convex_upsample(flow, mask, f);
+    CHECK(got.shape() == gatedrccb::Shape{2, 2, 3 * f, 5 * f});
+    CHECK(oracle::rel_err(got, oracle::convex(flow, mask, f)) < 1e-13);
+    CHECK(oracle::rel_err(got, gatedrccb::convex_upsample_reference(flow, mask, f)) < 1e-12);
+    auto gf = gatedrccb::convex_upsample(Tensor<float>::from_vector(flow.shape(), [&] {
+                                           auto v = flow.to_vector();
+                                           return std::vector<float>(v.begin(), v.end());
+                                         }()),
+                                         Tensor<float>::from_vector(mask.shape(), [&] {
+                                           auto v = mask.to_vector();
+                                           return std::vector<float>(v.begin(), v.end());
+                                         }()),
+                                         f);
+    CHECK(oracle::rel_err(gf, got) < 1e-5);
+  }
+}
+
+TEST_CASE("convex_upsample gradients for flow and mask") {
+  using gradcheck::Case;
+  std::vector<Case> cases;
+  for (int64_t f : {1, 2, 3})
+    cases.push_back({"convex f=" + std::to_string(f),
+                     [f](const std::vector<TD>& x) { return gatedrccb::convex_upsample(x[0], x[1], f); },
+                     {gradcheck::uniform({2, 2, 3, 4}, 30 + f, -2, 2), gradcheck::uniform({2, 9 * f * f, 3, 4}, 40 + f)}});
+  gradcheck::check_all(cases);
+  // And the same gradients as the composed reference.
+  TD cot = gradcheck::uniform({1, 2, 12, 16}, 77);
+  std::vector<TD> g[2];
+  for (int ref = 0; ref < 2; ++ref) {
+    TD fl = gradcheck::uniform({1, 2, 3, 4}, 50).requires_grad_(true);
+    TD mk = gradcheck::uniform({1, 144, 3, 4}, 51).requires_grad_(true);
+    (ref ? gatedrccb::convex_upsample_reference(fl, mk, 4) : gatedrccb::convex_upsample(fl, mk, 4)).backward(cot);
+    g[ref] = {fl.grad(), mk.grad()};
+  }
+  CHECK(oracle::rel_err(g[0][0], g[1][0]) < 1e-12);
+  CHECK(oracle::rel_err(g[0][1], g[1][1]) < 1e-12);
+}
+
+TEST_CASE("convex_upsample: bitwise identical for 1 and 2 threads") {
+  gatedrccb::Generator gen(4);
+  auto fl = Tensor<float>::randn({1, 2, 24, 32}, gen), mk = Tensor<float>::randn({1, 144, 24, 32}, gen);
+  std::vector<float> first;
+  for (int nt : {1, 2}) {
+    gatedrccb::set_num_threads(nt);
+    auto a = fl.clone().requires_grad_(true), b = mk.clone().requires_grad_(true);
+    auto y = gatedrccb::convex_upsample(a, b, 4);
+    y.backward(y.detach());
+    auto v = y.to_vector(), ga = a.grad().to_vector(), gb = b.grad().to_vector();
+    v.insert(v.end(), ga.begin(), ga.end());
+    v.insert(v.end(), gb.begin(), gb.end());
+    if (first.empty())
+      first = v;
+    else
+      CHECK(v == first);
+  }
+  gatedrccb::set_num_threads(2);
+}
+
+TEST_CASE("convex_upsample rejects bad arguments") {
+  CHECK_GR_ERROR(gatedrccb::convex_upsample(TD::zeros({1, 2, 3, 4}), TD::zeros({1, 143, 3, 4}), 4),
+                 "convex_upsample:", "[1,144,3,4]", "[1,143,3,4]");
+  CHECK_GR_ERROR(gatedrccb::convex_upsample(TD::zeros({2, 3, 4}), TD::zeros({1, 144, 3, 4}), 4), "convex_upsample:",
+                 "[2,3,4]");
+  CHECK_GR_ERROR(gatedrccb::convex_upsample(TD::zeros({1, 2, 3, 4}), TD::zeros({1, 9, 3, 4}), 0), "convex_upsample:",
+                 "factor");
+}
