@@ -1,0 +1,256 @@
+#pragma once
+// Attention primitives, each one fused op with its own backward (ARCHITECTURE.md, "Fused kernels").
+//
+// scaled_dot_product_attention(q, k, v): q B×L×E, k B×S×E, v B×S×Ev for any leading batch dims B (PyTorch 2's
+//   layout N×H×L×E): out = softmax(q kᵀ / sqrt(E)) v, B×L×Ev. No mask, no dropout.
+//
+// linear_attention(q, k, v): LoFTR's linear attention (Katharopoulos et al.; reference/crestereo.md §1.5) in
+//   LoFTR's layout, q N×L×H×D, k N×S×H×D, v N×S×H×Dv -> N×L×H×Dv. With φ(t) = elu(t) + 1, per sample and head:
+//     v' = v / S,  KV = Σ_s φ(k_s) ⊗ v'_s  (D×Dv),  Z_l = 1 / (φ(q_l) · Σ_s φ(k_s) + 1e-6),
+//     out_l = (φ(q_l)ᵀ KV) · Z_l · S.
+//   The division by S before and the multiplication after are LoFTR's fp16 safeguard, kept for parity.
+//
+// Work is split over the (sample, head) pairs; each pair runs serial GEMMs (detail::gemm_serial) whose tiling
+// depends only on the sizes, so results are bitwise identical for any thread count.
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "gemm.hpp"
+#include "kernels.hpp"
+
+namespace gatedrccb {
+
+// ---- scaled dot-product attention -----------------------------------------------------------------------------
+
+template <class T>
+Tensor<T> scaled_dot_product_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<T>& v) {
+  const char* op = "scaled_dot_product_attention";
+  if (q.dim() < 2 || k.dim() != q.dim() || v.dim() != q.dim())
+    fail(op, "q ", q.shape(), ", k ", k.shape(), " and v ", v.shape(), " must have the same number (>= 2) of dims");
+  const int64_t nd = q.dim();
+  for (int64_t d = 0; d < nd - 2; ++d)
+    if (k.size(d) != q.size(d) || v.size(d) != q.size(d))
+      fail(op, "batch dims of q ", q.shape(), ", k ", k.shape(), " and v ", v.shape(), " differ");
+  const int64_t L = q.size(-2), E = q.size(-1), S = k.size(-2), Ev = v.size(-1);
+  if (k.size(-1) != E) fail(op, "q ", q.shape(), " and k ", k.shape(), " differ in the embedding size");
+  if (v.size(-2) != S) fail(op, "k ", k.shape(), " and v ", v.shape(), " differ in the source length");
+  if (S == 0) fail(op, "k ", k.shape(), " has no source positions");
+  int64_t batch = 1;
+  for (int64_t d = 0; d < nd - 2; ++d) batch *= q.size(d);
+  Shape os = q.shape();
+  os[size_t(nd - 1)] = Ev;
+  const Tensor<T> qc = q.detached_contiguous(), kc = k.detached_contiguous(), vc = v.detached_contiguous();
+  Shape ps = q.shape();
+  ps[size_t(nd - 1)] = S;
+  Tensor<T> P = Tensor<T>::empty(ps);  // the attention weights, batch×L×S
+  Tensor<T> out = Tensor<T>::empty(os);
+  const T scale = T(1) / std::sqrt(T(E));
+  using A = detail::acc_t<T>;
+  // Pairs per block from the work per pair only (small problems run as one block: no thread fork).
+  const int64_t grain = grain_for(L * S * (E + Ev) + 1, 32768, 1);
+  {
+    const T *pq = qc.data(), *pk = kc.data(), *pv = vc.data();
+    T *pp = P.data(), *po = out.data();
+    parallel_for(0, batch, grain, [&](int64_t b0, int64_t b1) {
+      for (int64_t b = b0; b < b1; ++b) {
+        T* pb = pp + b * L * S;
+        detail::gemm_serial<T>(false, true, L, S, E, scale, pq + b * L * E, E, pk + b * S * E, E, T(0), pb, S);
+        for (int64_t l = 0; l < L; ++l) {  // row softmax, max-subtracted
+          T* row = pb + l * S;
+          T mx = row[0];
+          for (int64_t s = 1; s < S; ++s) mx = std::max(mx, row[s]);
+          A sum = 0;
+          for (int64_t s = 0; s < S; ++s) {
+            row[s] = std::exp(row[s] - mx);
+            sum += A(row[s]);
+          }
+          const T inv = T(A(1) / sum);
+          for (int64_t s = 0; s < S; ++s) row[s] *= inv;
+        }
+        detail::gemm_serial<T>(false, false, L, Ev, S, T(1), pb, S, pv + b * S * Ev, Ev, T(0), po + b * L * Ev, Ev);
+      }
+    });
+  }
+  if (autograd::should_record<T>({&q, &k, &v})) {
+    Tensor<T> qs = qc.detach(), ks = kc.detach(), vs = vc.detach(), Ps = P;
+    const Shape qsh = q.shape(), ksh = k.shape(), vsh = v.shape();
+    autograd::record<T>(out, op, {q, k, v}, [=](const Tensor<T>& g_in, const std::vector<bool>& need) {
+      const Tensor<T> g = g_in.detached_contiguous();
+      Tensor<T> dq = need[0] ? Tensor<T>::empty(qsh) : Tensor<T>();
+      Tensor<T> dk = need[1] ? Tensor<T>::empty(ksh) : Tensor<T>();
+      Tensor<T> dv = need[2] ? Tensor<T>::empty(vsh) : Tensor<T>();
+      const T *pq = qs.data(), *pk = ks.data(), *pv = vs.data(), *pp = Ps.data(), *pg = g.data();
+      T* pdq = need[0] ? dq.data() : nullptr;
+      T* pdk = need[1] ? dk.data() : nullptr;
+      T* pdv = need[2] ? dv.data() : nullptr;
+      parallel_for(0, batch, grain, [&](int64_t b0, int64_t b1) {
+        std::vector<T> dS(size_t(L * S));
+        for (int64_t b = b0; b < b1; ++b) {
+          const T* pb = pp + b * L * S;
+          const T* gb = pg + b * L * Ev;
+          if (pdv) detail::gemm_serial<T>(true, false, S, Ev, L, T(1), pb, S, gb, Ev, T(0), pdv + b * S * Ev, Ev);
+          if (!pdq && !pdk) continue;
+          // dP = g vᵀ; dScores = P ⊙ (dP - rowsum(dP ⊙ P))
+          detail::gemm_serial<T>(false, true, L, S, Ev, T(1), gb, Ev, pv + b * S * Ev, Ev, T(0), dS.data(), S);
+          for (int64_t l = 0; l < L; ++l) {
+            T* r = dS.data() + l * S;
+            const T* p = pb + l * S;
+            A dot = 0;
+            for (int64_t s = 0; s < S; ++s) dot += A(r[s]) * A(p[s]);
+            const T d = T(dot);
+            for (int64_t s = 0; s < S; ++s) r[s] = p[s] * (r[s] - d);
+          }
+          if (pdq)
+            detail::gemm_serial<T>(false, false, L, E, S, scale, dS.data(), S, pk + b * S * E, E, T(0), pdq + b * L * E, E);
+          if (pdk)
+            detail::gemm_serial<T>(true, false, S, E, L, scale, dS.data(), S, pq + b * L * E, E, T(0), pdk + b * S * E, E);
+        }
+      });
+      return std::vector<Tensor<T>>{dq, dk, dv};
+    });
+  }
+  return out;
+}
+
+// ---- LoFTR linear attention ---------------------------------------------------------------------------------
+
+namespace detail {
+// φ(t) = elu(t) + 1 = t + 1 for t > 0, exp(t) otherwise; φ'(t) = 1 for t > 0, exp(t) = φ(t) otherwise, so the
+// derivative is recovered from φ alone: φ > 1 exactly when t > 0.
+template <class T>
+T elu_plus_one(T t) {
+  return t > T(0) ? t + T(1) : std::exp(t);
+}
+template <class T>
+T elu_plus_one_grad_from_phi(T phi) {
+  return phi > T(1) ? T(1) : phi;
+}
+constexpr double kLinearAttentionEps = 1e-6;
+}  // namespace detail
+
+template <class T>
+Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<T>& v) {
+  const char* op = "linear_attention";
+  if (q.dim() != 4 || k.dim() != 4 || v.dim() != 4)
+    fail(op, "q ", q.shape(), ", k ", k.shape(), " and v ", v.shape(), " must be N×L×H×D, N×S×H×D, N×S×H×Dv");
+  const int64_t N = q.size(0), L = q.size(1), H = q.size(2), D = q.size(3);
+  const int64_t S = k.size(1), Dv = v.size(3);
+  if (k.size(0) != N || k.size(2) != H || k.size(3) != D)
+    fail(op, "k ", k.shape(), " does not match q ", q.shape(), " in batch, heads or head size");
+  if (v.size(0) != N || v.size(1) != S || v.size(2) != H)
+    fail(op, "v ", v.shape(), " does not match k ", k.shape(), " in batch, length or heads");
+  if (S == 0) fail(op, "k ", k.shape(), " has no source positions");
+  using A = detail::acc_t<T>;
+  const int64_t HD = H * D, HDv = H * Dv;
+  const int64_t grain = grain_for((L + S) * D * Dv + 1, 32768, 1);
+  const Tensor<T> qc = q.detached_contiguous(), kc = k.detached_contiguous(), vc = v.detached_contiguous();
+  // φ(q), φ(k), v' = v / S and, per (n, h), KV (D×Dv), Σ_s φ(k_s) (D) and Z (L): what backward needs.
+  Tensor<T> pq = detail::map(qc, [](T t) { return detail::elu_plus_one(t); });
+  Tensor<T> pk = detail::map(kc, [](T t) { return detail::elu_plus_one(t); });
+  const T Sd = T(S);
+  Tensor<T> vs = detail::map(vc, [Sd](T t) { return t / Sd; });
+  auto KV = std::make_shared<std::vector<T>>(size_t(N * H * D * Dv));
+  auto ksum = std::make_shared<std::vector<T>>(size_t(N * H * D));
+  auto Z = std::make_shared<std::vector<T>>(size_t(N * H * L));
+  Tensor<T> out = Tensor<T>::empty({N, L, H, Dv});
+  {
+    const T *fq = pq.data(), *fk = pk.data(), *fv = vs.data();
+    T* po = out.data();
+    parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
+      for (int64_t b = b0; b < b1; ++b) {
+        const int64_t n = b / H, h = b % H;
+        const T* qb = fq + n * L * HD + h * D;  // rows l at stride HD
+        const T* kb = fk + n * S * HD + h * D;
+        const T* vb = fv + n * S * HDv + h * Dv;
+        T* ob = po + n * L * HDv + h * Dv;
+        T* kv = KV->data() + b * D * Dv;
+        T* ks = ksum->data() + b * D;
+        T* z = Z->data() + b * L;
+        detail::gemm_serial<T>(true, false, D, Dv, S, T(1), kb, HD, vb, HDv, T(0), kv, Dv);
+        for (int64_t d = 0; d < D; ++d) {
+          A acc = 0;
+          for (int64_t s2 = 0; s2 < S; ++s2) acc += A(kb[s2 * HD + d]);
+          ks[d] = T(acc);
+        }
+        for (int64_t l = 0; l < L; ++l) {
+          A den = 0;
+          for (int64_t d = 0; d < D; ++d) den += A(qb[l * HD + d]) * A(ks[d]);
+          z[l] = T(A(1) / (den + A(detail::kLinearAttentionEps)));
+        }
+        detail::gemm_serial<T>(false, false, L, Dv, D, T(1), qb, HD, kv, Dv, T(0), ob, HDv);
+        for (int64_t l = 0; l < L; ++l) {
+          const T f = z[l] * Sd;
+          for (int64_t e = 0; e < Dv; ++e) ob[l * HDv + e] *= f;
+        }
+      }
+    });
+  }
+  if (autograd::should_record<T>({&q, &k, &v})) {
+    autograd::record<T>(out, op, {q, k, v}, [=](const Tensor<T>& g_in, const std::vector<bool>& need) {
+      const Tensor<T> g = g_in.detached_contiguous();
+      Tensor<T> dq = need[0] ? Tensor<T>::empty({N, L, H, D}) : Tensor<T>();
+      Tensor<T> dk = need[1] ? Tensor<T>::empty({N, S, H, D}) : Tensor<T>();
+      Tensor<T> dv = need[2] ? Tensor<T>::empty({N, S, H, Dv}) : Tensor<T>();
+      const T *fq = pq.data(), *fk = pk.data(), *fv = vs.data(), *pg = g.data();
+      parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
+        std::vector<T> num(static_cast<size_t>(L * Dv)), dnum(static_cast<size_t>(L * Dv)),
+            dden(static_cast<size_t>(L)), dkv(static_cast<size_t>(D * Dv)), dks(static_cast<size_t>(D)),
+            tmp(static_cast<size_t>(std::max(L, S) * std::max(D, Dv)));
+        for (int64_t b = b0; b < b1; ++b) {
+          const int64_t n = b / H, h = b % H;
+          const T* qb = fq + n * L * HD + h * D;
+          const T* kb = fk + n * S * HD + h * D;
+          const T* vb = fv + n * S * HDv + h * Dv;
+          const T* gb = pg + n * L * HDv + h * Dv;
+          const T* kv = KV->data() + b * D * Dv;
+          const T* ks = ksum->data() + b * D;
+          const T* z = Z->data() + b * L;
+          // out = S · num · Z with num = φ(q) KV:  dnum = g · S · Z,  dden = -(Σ_e g·num) · S · Z²
+          detail::gemm_serial<T>(false, false, L, Dv, D, T(1), qb, HD, kv, Dv, T(0), num.data(), Dv);
+          for (int64_t l = 0; l < L; ++l) {
+            A a = 0;
+            const T f = Sd * z[l];
+            for (int64_t e = 0; e < Dv; ++e) {
+              const T ge = gb[l * HDv + e];
+              a += A(ge) * A(num[size_t(l * Dv + e)]);
+              dnum[size_t(l * Dv + e)] = ge * f;
+            }
+            dden[size_t(l)] = T(-a * A(Sd) * A(z[l]) * A(z[l]));
+          }
+          // dKV = φ(q)ᵀ dnum, dΣφ(k) = φ(q)ᵀ dden
+          detail::gemm_serial<T>(true, false, D, Dv, L, T(1), qb, HD, dnum.data(), Dv, T(0), dkv.data(), Dv);
+          for (int64_t d = 0; d < D; ++d) {
+            A acc = 0;
+            for (int64_t l = 0; l < L; ++l) acc += A(dden[size_t(l)]) * A(qb[l * HD + d]);
+            dks[size_t(d)] = T(acc);
+          }
+          if (need[0]) {  // dφ(q) = dnum KVᵀ + dden ⊗ Σφ(k), times φ'(q)
+            detail::gemm_serial<T>(false, true, L, D, Dv, T(1), dnum.data(), Dv, kv, Dv, T(0), tmp.data(), D);
+            T* dqb = dq.data() + n * L * HD + h * D;
+            for (int64_t l = 0; l < L; ++l)
+              for (int64_t d = 0; d < D; ++d)
+                dqb[l * HD + d] = (tmp[size_t(l * D + d)] + dden[size_t(l)] * ks[d]) *
+                                  detail::elu_plus_one_grad_from_phi(qb[l * HD + d]);
+          }
+          if (need[1]) {  // dφ(k) = v' dKVᵀ + 1 ⊗ dΣφ(k), times φ'(k)
+            detail::gemm_serial<T>(false, true, S, D, Dv, T(1), vb, HDv, dkv.data(), Dv, T(0), tmp.data(), D);
+            T* dkb = dk.data() + n * S * HD + h * D;
+            for (int64_t s2 = 0; s2 < S; ++s2)
+              for (int64_t d = 0; d < D; ++d)
+                dkb[s2 * HD + d] = (tmp[size_t(s2 * D + d)] + dks[size_t(d)]) *
+                                   detail::elu_plus_one_grad_from_phi(kb[s2 * HD + d]);
+          }
+          if (need[2]) {  // dv' = φ(k) dKV, dv = dv' / S
+            T* dvb = dv.data() + n * S * HDv + h * Dv;
+            detail::gemm_serial<T>(false, false, S, Dv, D, T(1) / Sd, kb, HD, dkv.data(), Dv, T(0), dvb, HDv);
+          }
+        }
+      });
+      return std::vector<Tensor<T>>{dq, dk, dv};
+    });
+  }
+  return out;
+}
+
+}  // namespace gatedrccb
