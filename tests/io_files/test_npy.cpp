@@ -102,6 +102,7 @@ TEST_CASE("npy: corrupt and truncated files throw naming the file and the proble
   const std::string good_d = f32(1) + f32(2);
   const std::string p = tmp_path("bad.npy");
   auto expect = [&](const std::string& bytes, const char* frag) {
+    CAPTURE(std::string(frag));
     write_bytes(p, bytes);
     CHECK_GR_ERROR(io::load_npy<float>(p), "load_npy:", "bad.npy", frag);
   };
