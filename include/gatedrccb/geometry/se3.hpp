@@ -335,6 +335,22 @@ Tensor<T> inverse(const Tensor<T>& pose) {
   return out;
 }
 
+// The pose of a unit quaternion (x, y, z, w: ROS tf order, normalised here) and a translation, 1×4×4 (for reading
+// extrinsics such as calib_tf_tree_full.json entries: the child's pose in the parent frame, T_parent_child).
+template <class T>
+Tensor<T> pose_from_quaternion(double qx, double qy, double qz, double qw, double tx, double ty, double tz) {
+  const double n = std::sqrt(qx * qx + qy * qy + qz * qz + qw * qw);
+  if (!(n > 0) || !std::isfinite(n)) fail("pose_from_quaternion", "quaternion (", qx, ", ", qy, ", ", qz, ", ", qw, ") has no direction");
+  const double x = qx / n, y = qy / n, z = qz / n, w = qw / n;
+  const double m[16] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w),     2 * (x * z + y * w),     tx,
+                        2 * (x * y + z * w),     1 - 2 * (x * x + z * z), 2 * (y * z - x * w),     ty,
+                        2 * (x * z - y * w),     2 * (y * z + x * w),     1 - 2 * (x * x + y * y), tz,
+                        0,                       0,                       0,                       1};
+  Tensor<T> out = Tensor<T>::empty({1, 4, 4});
+  for (int i = 0; i < 16; ++i) out.data()[i] = T(m[i]);
+  return out;
+}
+
 // N identity poses.
 template <class T>
 Tensor<T> identity_pose(int64_t n) {
