@@ -222,13 +222,13 @@ inline Scene generate_scene(Generator& g, const SceneOptions& opt) {
     s.add(make_cyl_y(x, z, 0.09, 0, 8.0), o);
     const double arm = pole_side == 0 ? 1.5 : -1.5;
     Object lamp = p;
-    lamp.emit = opt.night ? Vec3{4.0, 3.2, 2.0} : Vec3{};
+    lamp.emit = opt.night ? Vec3{2.0, 1.7, 1.2} : Vec3{};
     const int32_t ol = s.add_object(lamp);
     s.add(make_box({std::min(x, x + arm) - 0.1, 7.85, z - 0.25}, {std::max(x, x + arm) + 0.1, 8.05, z + 0.25}), ol);
     PointLight L;
     L.p = {x + arm, 7.7, z};
-    L.rgb = {900, 760, 520};  // warm LED
-    L.nir = 60;
+    L.rgb = {1.0, 0.85, 0.6};  // warm LED: ≈ 0.016 irradiance 8 m below (daylight: π)
+    L.nir = 0.05;
     s.lights.push_back(L);
   }
   // Signs: a post (pole) and a retro-reflective plate (sign).
@@ -293,7 +293,7 @@ inline Scene generate_scene(Generator& g, const SceneOptions& opt) {
     const int32_t ow = s.add_object(wheel);
     for (double wz : {z + 0.7, z + len - 0.7}) s.add(make_cyl_x(0.32, wz, 0.32, xc - 0.5 * w - 0.02, xc + 0.5 * w + 0.02), ow);
     Object tail{SemanticClass::vehicle, Texture::plain, {0.5, 0.03, 0.03}, 0.5, 3.0,
-                opt.night ? Vec3{6.0, 0.2, 0.1} : Vec3{}, opt.night ? 0.3 : 0.0, seed()};
+                opt.night ? Vec3{1.5, 0.05, 0.03} : Vec3{}, opt.night ? 0.05 : 0.0, seed()};
     const int32_t ot = s.add_object(tail);
     for (double sx : {-1.0, 1.0})
       s.add(make_box({xc + sx * 0.5 * w - (sx > 0 ? 0.3 : 0.0), 0.8, z - 0.02},
@@ -316,8 +316,8 @@ inline Scene generate_scene(Generator& g, const SceneOptions& opt) {
     for (double sx : {-0.75, 0.75}) {
       PointLight L;
       L.p = {sx, 0.7, 1.5};
-      L.rgb = {5000, 5000, 4600};
-      L.nir = 300;
+      L.rgb = {25, 25, 23};  // ≈ 0.06 irradiance at 20 m on axis
+      L.nir = 1.0;
       L.axis = Vec3{0, -0.03, 1}.normalized();
       L.cos_cut = std::cos(0.45);
       s.lights.push_back(L);

@@ -90,7 +90,7 @@ struct SimConfig {
   int lidar_scans = 12;  // accumulated scans for the dense map (the first one is the sparse scan)
   double sparse_max_range = 200.0, dense_max_range = 220.0;
   double lidar_noise_m = 0.02;
-  double flash_power = 100.0;    // 808 nm flash as seen (ungated) by the RCCB camera: E = P·cos/(z² + 1)
+  double flash_power = 30.0;     // 808 nm flash as seen (ungated) by the RCCB camera: E = P·cos/(z² + 1)
   double fog_backscatter = 0.05;  // gated backscatter per unit σ (normalised units per metre of profile)
 };
 
