@@ -42,7 +42,7 @@ namespace detail {
 template <class T>
 constexpr int kCorrLanes = int(64 / sizeof(T));  // one 512-bit vector
 
-// N×C×P -> N×P×C (and back), tiled so that both sides stream.
+// N×C×P -> N×P×C, tiled so that both sides stream.
 template <class T>
 void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
   constexpr int64_t TP = 64;
@@ -60,24 +60,6 @@ void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
     }
   });
 }
-template <class T>
-void from_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
-  constexpr int64_t TP = 64;
-  const int64_t pb = (P + TP - 1) / TP;
-  parallel_for(0, N * pb, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      const int64_t n = b / pb, p0 = (b % pb) * TP, p1 = std::min(P, p0 + TP);
-      const T* s = src + n * P * C;
-      T* d = dst + n * C * P;
-      for (int64_t c0 = 0; c0 < C; c0 += 16) {
-        const int64_t c1 = std::min(C, c0 + 16);
-        for (int64_t c = c0; c < c1; ++c)
-          for (int64_t p = p0; p < p1; ++p) d[c * P + p] = s[p * C + c];
-      }
-    }
-  });
-}
-
 template <class T>
 inline T lane_sum(const T* acc) {
   T s = T(0);
@@ -143,19 +125,38 @@ inline void dot4_axpy(const T* a, const T* const* b, const T* w, T a_scale, int6
   }
 }
 
-// Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto `targets` rows of a
-// channels-last buffer dst (targets × C). taps(s, tgt[4], w[4]) gives a sample's target rows (-1: none) and
-// weights; add(dst_row, s, w) adds sample s's contribution with weight w to one row. Each row sums its taps in
-// increasing (sample, tap) order whatever the thread count.
+// Row y of image n of an N×C×H×W array, as a W×C channels-last row (and back).
+template <class T>
+void load_row_cl(const T* src, T* buf, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
+  const T* s = src + n * C * H * W + y * W;
+  for (int64_t c0 = 0; c0 < C; c0 += 16) {
+    const int64_t c1 = std::min(C, c0 + 16);
+    for (int64_t x = 0; x < W; ++x)
+      for (int64_t c = c0; c < c1; ++c) buf[x * C + c] = s[c * H * W + x];
+  }
+}
+template <class T>
+void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
+  T* d = dst + n * C * H * W + y * W;
+  for (int64_t c = 0; c < C; ++c)
+    for (int64_t x = 0; x < W; ++x) d[c * H * W + x] = buf[x * C + c];
+}
+
+// Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto the pixels of an N×C×H×W
+// result dst (NCHW). taps(s, tgt[4], w[4]) gives a sample's target pixels n·H·W + y·W + x (-1: none) and weights;
+// add(row_cl, s, w) adds sample s's contribution with weight w to one channels-last pixel row of C values. Each
+// target pixel sums its taps in increasing (sample, tap) order whatever the thread count; each block owns whole
+// rows of dst, accumulates them channels-last in a local buffer and writes them transposed.
 template <class T, class Taps, class Add>
-void gather_scatter(int64_t S, int64_t targets, int64_t C, T* dst, const Taps& taps, const Add& add) {
-  const int64_t E = 4 * S;
+void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t H, int64_t W, T* dst, const Taps& taps, const Add& add) {
+  const int64_t E = 4 * S, targets = N * H * W;
   std::vector<int64_t> tgt(static_cast<size_t>(E));
   std::vector<T> wt(static_cast<size_t>(E));
   parallel_for(0, S, 4096, [&](int64_t a, int64_t b) {
     for (int64_t s = a; s < b; ++s) taps(s, tgt.data() + 4 * s, wt.data() + 4 * s);
   });
-  std::vector<int64_t> start(size_t(targets + 1), 0);
+  // Counting sort of the taps by target, stable in tap order.
+  std::vector<int64_t> start(static_cast<size_t>(targets + 1), 0);
   for (int64_t e = 0; e < E; ++e)
     if (tgt[size_t(e)] >= 0) ++start[size_t(tgt[size_t(e)] + 1)];
   for (int64_t t = 0; t < targets; ++t) start[size_t(t + 1)] += start[size_t(t)];
@@ -167,14 +168,18 @@ void gather_scatter(int64_t S, int64_t targets, int64_t C, T* dst, const Taps& t
       if (t >= 0) order[size_t(pos[size_t(t)]++)] = e;
     }
   }
-  parallel_for(0, targets, std::max<int64_t>(1, 16384 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
-    for (int64_t t = a; t < b; ++t) {
-      T* row = dst + t * C;
-      std::fill_n(row, C, T(0));
-      for (int64_t i = start[size_t(t)]; i < start[size_t(t + 1)]; ++i) {
-        const int64_t e = order[size_t(i)];
-        add(row, e / 4, wt[size_t(e)]);
+  parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
+    std::vector<T> buf(static_cast<size_t>(W * C));
+    for (int64_t r = r0; r < r1; ++r) {
+      std::fill(buf.begin(), buf.end(), T(0));
+      for (int64_t x = 0; x < W; ++x) {
+        const int64_t t = r * W + x;
+        for (int64_t i = start[size_t(t)]; i < start[size_t(t + 1)]; ++i) {
+          const int64_t e = order[size_t(i)];
+          add(buf.data() + x * C, e / 4, wt[size_t(e)]);
+        }
       }
+      store_row_nchw(buf.data(), dst, C, H, W, r / H, r % H);
     }
   });
 }
@@ -255,18 +260,18 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   const Shape& ls = left.shape();
   detail::CorrGeom geo{ls[0], ls[1], ls[2], ls[3], right.size(2), right.size(3), groups, ls[1] / groups,
                        window.rows * window.cols, window.rows, window.cols, window.dilation, offsets.defined()};
-  const int64_t N = geo.N, C = geo.C, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G, Cg = geo.Cg;
+  const int64_t N = geo.N, C = geo.C, H = geo.H, W = geo.W, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G,
+                Cg = geo.Cg;
   const bool sample = mode == CorrelationMode::Sample;
 
-  Tensor<T> out = Tensor<T>::empty({N, G * K, geo.H, geo.W});
+  Tensor<T> out = Tensor<T>::empty({N, G * K, H, W});
+  const Tensor<T> lt = left.detached_contiguous();
   const Tensor<T> fl = flow.detached_contiguous();
   const Tensor<T> of = offsets.defined() ? offsets.detached_contiguous() : Tensor<T>();
-  // Channels-last copies (N×P×C); in WarpThenShift `rc` holds the right image and `wc` the warped one.
-  Tensor<T> lc = Tensor<T>::empty({N, P, C}), rc = Tensor<T>::empty({N, Pr, C}), wc;
-  detail::to_channels_last(left.detached_contiguous().data(), lc.data(), N, C, P);
+  // Channels-last right (N×P_r×C), randomly accessed by the taps; left is transposed one row at a time into a
+  // block-local buffer (no full copy). In WarpThenShift `wc` holds the warped right map, channels-last.
+  Tensor<T> rc = Tensor<T>::empty({N, Pr, C}), wc;
   detail::to_channels_last(right.detached_contiguous().data(), rc.data(), N, C, Pr);
-  std::vector<T> zero(size_t(C), T(0));
-  const T* L = lc.data();
   const T* R = rc.data();
   const T* F = fl.data();
   const T* O = of.defined() ? of.data() : nullptr;
@@ -293,14 +298,17 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
     });
   }
 
-  parallel_for(0, N * geo.H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
+  parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
     detail::BilinearTaps<T> tp;
     const T* taps[4];
     T D[4];
+    std::vector<T> zero(static_cast<size_t>(C), T(0)), lrow(static_cast<size_t>(W * C));
     for (int64_t r = r0; r < r1; ++r) {
-      const int64_t n = r / geo.H;
-      for (int64_t p = (r % geo.H) * geo.W; p < (r % geo.H + 1) * geo.W; ++p) {
-        const T* lp = L + (n * P + p) * C;
+      const int64_t n = r / H, y = r % H;
+      detail::load_row_cl(lt.data(), lrow.data(), C, H, W, n, y);
+      for (int64_t x = 0; x < W; ++x) {
+        const int64_t p = y * W + x;
+        const T* lp = lrow.data() + x * C;
         T* yp = Y + n * G * K * P + p;
         for (int64_t k = 0; k < K; ++k) {
           if (sample) {
@@ -321,39 +329,48 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   });
 
   if (autograd::should_record<T>({&left, &right, &flow, &offsets})) {
-    Tensor<T> wsave = wc;  // WarpThenShift: the warped map (channels-last), reused by the backward
+    // Saved: left as given (NCHW), right channels-last, and in WarpThenShift the warped map.
     autograd::record<T>(
         out, "group_correlation", {left, right, flow, offsets},
-        [geo, lc, rc, fl, of, wsave, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
-          const int64_t N = geo.N, C = geo.C, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G, Cg = geo.Cg;
+        [geo, lt = lt.detach(), rc, fl, of, wc, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
+          const int64_t N = geo.N, C = geo.C, H = geo.H, W = geo.W, P = geo.P(), Pr = geo.Pr(), K = geo.K,
+                        G = geo.G, Cg = geo.Cg;
           const Tensor<T> go = gout.detached_contiguous();
           const T* GO = go.data();
-          const T* L = lc.data();
           const T* R = rc.data();
           const T* F = fl.data();
           const T* O = of.defined() ? of.data() : nullptr;
-          std::vector<T> zero(size_t(C), T(0));
           Tensor<T> gleft, gright, gflow, goff;
-          Tensor<T> glc = need[0] ? Tensor<T>::zeros({N, P, C}) : Tensor<T>();
-          Tensor<T> grc = need[1] ? Tensor<T>::empty({N, Pr, C}) : Tensor<T>();
-          if (need[2]) gflow = Tensor<T>::empty({N, 2, geo.H, geo.W});
-          if (need[3]) goff = Tensor<T>::empty({N, 2 * K, geo.H, geo.W});
+          if (need[0]) gleft = Tensor<T>::empty({N, C, H, W});
+          if (need[1]) gright = Tensor<T>::empty({N, C, geo.Hr, geo.Wr});
+          if (need[2]) gflow = Tensor<T>::empty({N, 2, H, W});
+          if (need[3]) goff = Tensor<T>::empty({N, 2 * K, H, W});
           // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g
           auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[((n * G + g) * K + k) * P + p] / T(Cg); };
+          // Left channels-last in full, where a gather reads it at arbitrary pixels.
+          Tensor<T> lc;
+          if (need[1] || (!sample && need[2])) {
+            lc = Tensor<T>::empty({N, P, C});
+            detail::to_channels_last(lt.data(), lc.data(), N, C, P);
+          }
 
           if (sample) {
-            // Pass 1, per pixel: left gradient, and flow/offset gradients from the same four dot products.
+            // Pass 1, per row: left gradient, and flow/offset gradients from the same four dot products.
             if (need[0] || need[2] || need[3]) {
-              parallel_for(0, N * geo.H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
+              parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
                 detail::BilinearTaps<T> tp;
                 const T* taps[4];
                 T D[4];
-                std::vector<T> scratch(static_cast<size_t>(C));
+                std::vector<T> zero(static_cast<size_t>(C), T(0)), lrow(static_cast<size_t>(W * C)),
+                    grow(static_cast<size_t>(W * C));
                 for (int64_t r = r0; r < r1; ++r) {
-                  const int64_t n = r / geo.H;
-                  for (int64_t p = (r % geo.H) * geo.W; p < (r % geo.H + 1) * geo.W; ++p) {
-                    const T* lp = L + (n * P + p) * C;
-                    T* gl = need[0] ? glc.data() + (n * P + p) * C : scratch.data();
+                  const int64_t n = r / H, y = r % H;
+                  detail::load_row_cl(lt.data(), lrow.data(), C, H, W, n, y);
+                  std::fill(grow.begin(), grow.end(), T(0));
+                  for (int64_t x = 0; x < W; ++x) {
+                    const int64_t p = y * W + x;
+                    const T* lp = lrow.data() + x * C;
+                    T* gl = grow.data() + x * C;
                     T gfx = T(0), gfy = T(0);
                     for (int64_t k = 0; k < K; ++k) {
                       detail::corr_sample_taps(geo, F, O, n, p, k, tp);
@@ -378,13 +395,15 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                       gflow.data()[(n * 2 + 1) * P + p] = gfy;
                     }
                   }
+                  if (need[0]) detail::store_row_nchw(grow.data(), gleft.data(), C, H, W, n, y);
                 }
               });
             }
             // Pass 2: right gradient, gathered per right pixel from the bucketed taps of all (n, p, k).
             if (need[1]) {
+              const T* L = lc.data();
               detail::gather_scatter<T>(
-                  N * P * K, N * Pr, C, grc.data(),
+                  N * P * K, N, C, geo.Hr, geo.Wr, gright.data(),
                   [&](int64_t s, int64_t* tgt, T* w) {
                     const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
                     detail::BilinearTaps<T> tp;
@@ -406,28 +425,34 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                   });
             }
           } else {
-            const T* Wd = wsave.data();
-            // Left gradient: Σ_k a_k(p) · warped[clamp(p + shift_k)].
+            const T* Wd = wc.data();
+            // Left gradient, per row: Σ_k a_k(p) · warped[clamp(p + shift_k)].
             if (need[0]) {
-              parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(K * C, 1)), [&](int64_t a, int64_t b) {
-                for (int64_t i = a; i < b; ++i) {
-                  const int64_t n = i / P, p = i % P;
-                  T* gl = glc.data() + i * C;
-                  for (int64_t k = 0; k < K; ++k) {
-                    const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
-                    for (int64_t g = 0; g < G; ++g) {
-                      const T a = coef(n, g, k, p);
-                      for (int64_t c = g * Cg; c < (g + 1) * Cg; ++c) gl[c] += a * wq[c];
+              parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
+                std::vector<T> grow(static_cast<size_t>(W * C));
+                for (int64_t r = r0; r < r1; ++r) {
+                  const int64_t n = r / H, y = r % H;
+                  std::fill(grow.begin(), grow.end(), T(0));
+                  for (int64_t x = 0; x < W; ++x) {
+                    const int64_t p = y * W + x;
+                    T* gl = grow.data() + x * C;
+                    for (int64_t k = 0; k < K; ++k) {
+                      const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
+                      for (int64_t g = 0; g < G; ++g) {
+                        const T a = coef(n, g, k, p);
+                        for (int64_t c = g * Cg; c < (g + 1) * Cg; ++c) gl[c] += a * wq[c];
+                      }
                     }
                   }
+                  detail::store_row_nchw(grow.data(), gleft.data(), C, H, W, n, y);
                 }
               });
             }
             if (need[1] || need[2]) {
               // Gradient of the warped map, gathered: the pixels p with clamp(p + shift_k) = q form a rectangle.
-              Tensor<T> gwc = Tensor<T>::zeros({N, P, C});
+              const T* L = lc.data();
+              Tensor<T> gwc = Tensor<T>::empty({N, P, C});
               T* GW = gwc.data();
-              const int64_t H = geo.H, W = geo.W;
               auto range = [](int64_t q, int64_t d, int64_t size, int64_t& lo, int64_t& hi) {
                 lo = q == 0 ? 0 : q - d;
                 hi = q == size - 1 ? size - 1 : q - d;
@@ -438,6 +463,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                 for (int64_t i = a; i < b; ++i) {
                   const int64_t n = i / P, q = i % P, qy = q / W, qx = q % W;
                   T* gw = GW + i * C;
+                  std::fill_n(gw, C, T(0));
                   for (int64_t k = 0; k < K; ++k) {
                     int64_t y0, y1, x0, x1;
                     range(qy, geo.dy(k), H, y0, y1);
@@ -459,6 +485,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                   detail::BilinearTaps<T> tp;
                   const T* taps[4];
                   T D[4];
+                  std::vector<T> zero(static_cast<size_t>(C), T(0));
                   for (int64_t i = a; i < b; ++i) {
                     const int64_t n = i / P, p = i % P;
                     detail::corr_warp_taps(geo, F, n, p, tp);
@@ -473,7 +500,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
               }
               if (need[1]) {
                 detail::gather_scatter<T>(
-                    N * P, N * Pr, C, grc.data(),
+                    N * P, N, C, geo.Hr, geo.Wr, gright.data(),
                     [&](int64_t s, int64_t* tgt, T* w) {
                       const int64_t n = s / P, p = s % P;
                       detail::BilinearTaps<T> tp;
@@ -489,14 +516,6 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                     });
               }
             }
-          }
-          if (need[0]) {
-            gleft = Tensor<T>::empty({N, C, geo.H, geo.W});
-            detail::from_channels_last(glc.data(), gleft.data(), N, C, P);
-          }
-          if (need[1]) {
-            gright = Tensor<T>::empty({N, C, geo.Hr, geo.Wr});
-            detail::from_channels_last(grc.data(), gright.data(), N, C, Pr);
           }
           return std::vector<Tensor<T>>{gleft, gright, gflow, goff};
         });
