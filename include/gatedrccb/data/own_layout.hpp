@@ -32,6 +32,7 @@
 #include "../io/atomic_file.hpp"
 #include "../io/calibration.hpp"
 #include "../io/image.hpp"
+#include "../io/npy.hpp"
 
 namespace gatedrccb::data {
 
@@ -108,76 +109,8 @@ inline void make_dirs(const std::string& path) {
   }
 }
 
-// NumPy .npy v1, little-endian float32, C order (written here because io/npy.hpp was not there yet).
-inline void save_npy_f32(const std::string& path, const Tensor<float>& t) {
-  std::string shape = "(";
-  for (int64_t d = 0; d < t.dim(); ++d) shape += std::to_string(t.size(d)) + (t.dim() == 1 ? "," : d + 1 < t.dim() ? ", " : "");
-  shape += ")";
-  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': " + shape + ", }";
-  const size_t total = 10 + header.size() + 1;
-  header += std::string((64 - total % 64) % 64, ' ') + "\n";
-  std::string out = "\x93NUMPY";
-  out += char(1), out += char(0);
-  const uint16_t hl = uint16_t(header.size());
-  out += char(hl & 0xFF), out += char(hl >> 8);
-  out += header;
-  const std::vector<float> v = t.to_vector();
-  const size_t off = out.size();
-  out.resize(off + v.size() * 4);
-  std::memcpy(&out[off], v.data(), v.size() * 4);  // x86/ARM little-endian hosts
-  io::write_file_atomic(path, out, "save_npy");
-}
-
-// Reads a float32 (or float64) C-order .npy into a tensor of its shape; validates the header against the file.
-inline Tensor<float> load_npy_f32(const std::string& path) {
-  const auto b = io::read_file_bytes(path, "load_npy");
-  check(b.size() >= 10 && std::memcmp(b.data(), "\x93NUMPY", 6) == 0, "load_npy", path, ": not a .npy file");
-  const int major = b[6];
-  size_t hl, ho;
-  if (major == 1) hl = size_t(b[8]) | (size_t(b[9]) << 8), ho = 10;
-  else {
-    check(b.size() >= 12, "load_npy", path, ": truncated header");
-    hl = size_t(b[8]) | (size_t(b[9]) << 8) | (size_t(b[10]) << 16) | (size_t(b[11]) << 24), ho = 12;
-  }
-  check(ho + hl <= b.size(), "load_npy", path, ": header length ", hl, " exceeds the file");
-  const std::string h(b.begin() + long(ho), b.begin() + long(ho + hl));
-  const bool f8 = h.find("'<f8'") != std::string::npos;
-  check(f8 || h.find("'<f4'") != std::string::npos, "load_npy", path, ": only little-endian float32/float64 supported");
-  check(h.find("'fortran_order': False") != std::string::npos, "load_npy", path, ": Fortran order not supported");
-  const size_t s0 = h.find('('), s1 = h.find(')');
-  check(s0 != std::string::npos && s1 != std::string::npos && s1 > s0, "load_npy", path, ": no shape in header");
-  Shape shape;
-  std::string num;
-  for (size_t i = s0 + 1; i <= s1; ++i) {
-    if (h[i] >= '0' && h[i] <= '9') num += h[i];
-    else if (!num.empty()) {
-      check(num.size() < 10, "load_npy", path, ": dimension too large");
-      shape.push_back(std::stoll(num));
-      num.clear();
-    }
-  }
-  int64_t n = 1;
-  for (int64_t d : shape) {
-    check(d >= 0 && d < (int64_t(1) << 31), "load_npy", path, ": bad dimension");
-    n *= d;
-    check(n < (int64_t(1) << 33), "load_npy", path, ": too many elements");
-  }
-  const size_t es = f8 ? 8 : 4;
-  check(b.size() - ho - hl == size_t(n) * es, "load_npy", path, ": data has ", b.size() - ho - hl, " bytes, shape ",
-        shape, " needs ", size_t(n) * es);
-  Tensor<float> t = Tensor<float>::empty(shape);
-  const unsigned char* p = b.data() + ho + hl;
-  for (int64_t i = 0; i < n; ++i) {
-    if (f8) {
-      double d;
-      std::memcpy(&d, p + 8 * i, 8);
-      t.data()[i] = float(d);
-    } else {
-      std::memcpy(t.data() + i, p + 4 * i, 4);
-    }
-  }
-  return t;
-}
+inline void save_npy_f32(const std::string& path, const Tensor<float>& t) { io::save_npy(path, t); }
+inline Tensor<float> load_npy_f32(const std::string& path) { return io::load_npy<float>(path); }
 
 inline Tensor<float> depth_to_png_values(const Tensor<float>& d) {
   std::vector<float> v = d.to_vector();
