@@ -35,6 +35,12 @@ struct ConvSpec {
   int64_t tile_cols() const { return rows_per_tile * g.Wo; }
 };
 
+// Elements of im2col buffer a tile aims for (0: the default, 2^20); a knob for bench/ experiments only.
+inline int64_t& conv_tile_target() {
+  static int64_t v = 0;
+  return v;
+}
+
 template <class T>
 ConvSpec conv_spec(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias, Int2 stride,
                    Int2 padding, Int2 dilation, int64_t groups, ConvPath path) {
@@ -62,7 +68,9 @@ ConvSpec conv_spec(const Tensor<T>& input, const Tensor<T>& weight, const Tensor
   const Window2d& g = s.g;
   s.pointwise = fast && g.kh == 1 && g.kw == 1 && g.sh == 1 && g.sw == 1 && g.ph == 0 && g.pw == 0;
   s.depthwise = fast && !s.pointwise && s.Cg == 1;
-  const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(s.K, 1), 256, 2048);
+  const int64_t cols = conv_tile_target() > 0
+                           ? std::max<int64_t>(16, conv_tile_target() / std::max<int64_t>(s.K, 1))
+                           : std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(s.K, 1), 256, 2048);
   s.rows_per_tile = std::clamp<int64_t>(g.Wo > 0 ? cols / g.Wo : 1, 1, std::max<int64_t>(g.Ho, 1));
   s.tiles = (g.Ho + s.rows_per_tile - 1) / s.rows_per_tile;
   return s;
@@ -278,10 +286,13 @@ void conv_backward_weight_gemm(const ConvSpec& s, const T* gy, const T* x, T* gw
   const int64_t nblk = std::min<int64_t>(items, 8);
   const int64_t per = (items + nblk - 1) / nblk;
   const int64_t wsize = s.Cout * s.K;
-  std::vector<T> partial(size_t(nblk * wsize));
+  // The calling thread's buffer, kept between calls: fresh pages cost more than the sums on this machine.
+  thread_local std::vector<T> partial_buf;
+  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
+  T* partial = partial_buf.data();
   parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
-      T* acc = partial.data() + blk * wsize;
+      T* acc = partial + blk * wsize;
       const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
       for (int64_t it = it0; it < it1; ++it) {
         const int64_t n = it / nt, ti = it % nt;
@@ -306,8 +317,8 @@ void conv_backward_weight_gemm(const ConvSpec& s, const T* gy, const T* x, T* gw
   });
   parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
     for (int64_t i = a; i < b; ++i) {
-      T v = partial[size_t(i)];
-      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[size_t(blk * wsize + i)];
+      T v = partial[i];
+      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[blk * wsize + i];
       gw[i] = v;
     }
   });
@@ -318,10 +329,15 @@ template <class T>
 void conv_backward_bias(const ConvSpec& s, const T* gy, T* gb) {
   const int64_t L = s.g.L();
   parallel_for(0, s.Cout, 1, [&](int64_t b0, int64_t b1) {
-    std::vector<T> ones(size_t(L), T(1));
     for (int64_t oc = b0; oc < b1; ++oc) {
       T acc[16] = {};
-      for (int64_t n = 0; n < s.N; ++n) dot_lanes(gy + (n * s.Cout + oc) * L, ones.data(), 1, 0, L, acc);
+      for (int64_t n = 0; n < s.N; ++n) {
+        const T* g = gy + (n * s.Cout + oc) * L;
+        int64_t i = 0;
+        for (; i + 16 <= L; i += 16)
+          for (int k = 0; k < 16; ++k) acc[k] += g[i + k];
+        for (int k = 0; i < L; ++i, ++k) acc[k] += g[i];
+      }
       gb[oc] = sum_lanes(acc);
     }
   });
