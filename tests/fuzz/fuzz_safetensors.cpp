@@ -1,0 +1,42 @@
+// libFuzzer target for io::read_safetensors: every input is written to a file and read as float and as double. The
+// reader may only throw gatedrccb::Error; a crash, a sanitizer report, any other exception (e.g. from the JSON
+// library), an allocation the file cannot back (ASan's malloc limit) or a tensor whose size disagrees with its shape
+// is a finding. See README.md.
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include <unistd.h>
+
+#include <gatedrccb/io/safetensors.hpp>
+
+namespace {
+const std::string& input_path() {
+  static const std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") +
+                               "/gatedrccb_fuzz_safetensors_" + std::to_string(getpid()) + ".safetensors";
+  return p;
+}
+template <class T>
+void read_as() {
+  try {
+    auto r = gatedrccb::io::read_safetensors<T>(input_path());
+    volatile T sink = 0;
+    for (auto& kv : r.tensors) {
+      if (kv.second.numel() != gatedrccb::shape_numel(kv.second.shape())) std::abort();
+      for (T v : kv.second.to_vector()) sink = sink + v;
+    }
+  } catch (const gatedrccb::Error&) {
+  }
+}
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  std::FILE* f = std::fopen(input_path().c_str(), "wb");
+  if (!f) return 0;
+  if (size) std::fwrite(data, 1, size, f);
+  std::fclose(f);
+  read_as<float>();
+  read_as<double>();
+  return 0;
+}
