@@ -166,3 +166,35 @@ TEST_CASE("gradients of the reductions (double, every element)") {
       {"reductions chained", [](const V& v) { return gr::sum(gr::mean(v[0], 2) * gr::amax(v[0], 2)); }, {m}},
   });
 }
+
+TEST_CASE("the fast reduction kernel agrees with reduce_dims on every dim pattern, and across thread counts") {
+  using gr::detail::acc_t;
+  gr::Generator g(5);
+  TD x = TD::randn({3, 1, 4, 5, 6}, g);
+  auto plus = [](double a, double v) { return a + v; };
+  auto fin = [](double a, int64_t) { return a; };
+  // Every subset of dims (non-empty), against the plain row-major kernel.
+  for (int mask = 1; mask < 32; ++mask) {
+    std::vector<bool> red(5);
+    for (int d = 0; d < 5; ++d) red[size_t(d)] = (mask >> d) & 1;
+    TD a = gr::detail::reduce_dims(x, red, 0.0, plus, fin);
+    TD b = gr::detail::reduce_dims_fast(x, red, 0.0, plus, plus, fin);
+    REQUIRE(a.shape() == b.shape());
+    auto va = a.to_vector(), vb = b.to_vector();
+    for (size_t i = 0; i < va.size(); ++i) CHECK(vb[i] == doctest::Approx(va[i]).epsilon(1e-13));
+    auto pick = [](double m, double v) { return v > m ? v : m; };
+    TD c = gr::detail::reduce_dims(x, red, -1e300, pick, fin);
+    TD e = gr::detail::reduce_dims_fast(x, red, -1e300, pick, pick, fin);
+    CHECK(c.to_vector() == e.to_vector());
+  }
+  // Large enough to split into many blocks: 1 and 2 threads give the same bits.
+  TF y = TF::randn({64, 3000}, g);
+  const int before = gr::get_num_threads();
+  gr::set_num_threads(1);
+  auto s0 = gr::sum(y, 0).to_vector(), s1 = gr::sum(y, 1).to_vector(), m0 = gr::amax(y, 0).to_vector();
+  gr::set_num_threads(2);
+  CHECK(gr::sum(y, 0).to_vector() == s0);
+  CHECK(gr::sum(y, 1).to_vector() == s1);
+  CHECK(gr::amax(y, 0).to_vector() == m0);
+  gr::set_num_threads(before);
+}

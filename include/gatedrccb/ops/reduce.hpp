@@ -2,12 +2,14 @@
 // Reductions: sum, mean, amax over all elements, one dim or several dims (keepdim), and norm (L2 of all elements).
 // Sums accumulate in double for float (acc_t) and are deterministic: a full sum cuts the data into fixed blocks of
 // kSumBlock elements (boundaries from the size only), sums each block with a fixed lane order, and adds the block
-// partials in block order; a reduction over dims visits each output's elements in row-major order (reduce_dims).
+// partials in block order; a reduction over dims uses reduce_dims_fast (reduce_kernels.hpp), whose order of
+// operations per output depends only on the shape.
 // Deviation from PyTorch (API.md): an empty dims list throws instead of reducing everything.
 #include <cmath>
 #include <limits>
 #include <vector>
 
+#include "reduce_kernels.hpp"
 #include "shape_ops.hpp"
 
 namespace gatedrccb {
@@ -85,8 +87,8 @@ Tensor<T> broadcast_back(const Tensor<T>& g, const Shape& full, const std::vecto
 
 template <class T>
 Tensor<T> sum_dims(const Tensor<T>& x, const std::vector<bool>& red, T scale) {
-  return reduce_dims(
-      x, red, acc_t<T>(0), [](acc_t<T> a, T v) { return a + acc_t<T>(v); },
+  return reduce_dims_fast(
+      x, red, acc_t<T>(0), [](acc_t<T> a, T v) { return a + acc_t<T>(v); }, [](acc_t<T> a, acc_t<T> b) { return a + b; },
       [scale](acc_t<T> a, int64_t) { return T(a * acc_t<T>(scale)); });
 }
 
@@ -134,9 +136,8 @@ Tensor<T> amax_impl(const Tensor<T>& x, const std::vector<bool>& red, bool keepd
     if (red[d] && sh[d] == 0)
       fail("amax", "cannot reduce dim ", d, " of size 0 (shape ", sh, "): the maximum of nothing is undefined");
   // NaN wins, as in PyTorch.
-  Tensor<T> r = reduce_dims(
-      x, red, -std::numeric_limits<T>::infinity(),
-      [](T a, T v) { return (v > a || std::isnan(v)) && !std::isnan(a) ? v : a; }, [](T a, int64_t) { return a; });
+  auto pick = [](T a, T v) { return (v > a || std::isnan(v)) && !std::isnan(a) ? v : a; };
+  Tensor<T> r = reduce_dims_fast(x, red, -std::numeric_limits<T>::infinity(), pick, pick, [](T a, int64_t) { return a; });
   const Shape os = reduced_shape(sh, red, keepdim);
   Tensor<T> out = Tensor<T>::make_view(r, os, contiguous_strides(os), 0);
   if (autograd::should_record<T>({&x})) {
