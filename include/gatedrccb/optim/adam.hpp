@@ -8,7 +8,10 @@
 //   denom = sqrt(v) / sqrt(1 − β2^t) + eps
 //   p = p − (lr / (1 − β1^t)) · m / denom
 // The bias corrections and step size are computed in double (as PyTorch does in Python) and rounded to T; the
-// elementwise arithmetic is in T in PyTorch's order (ATen's `add(a, b, alpha)` fuses, `addcmul`/`addcdiv` do not).
+// elementwise arithmetic is in T in PyTorch's order, with a fused multiply-add exactly where ATen's compiled CPU
+// kernels have one (`add(a, b, alpha)` and `addcmul`'s final add; not `addcdiv`). Measured: bitwise equal to
+// torch 1.13 (Debian build, AVX2 kernels) for Adam, Adam+L2+amsgrad and AdamW over 6 steps of 4096 floats, and
+// the same for SGD (plain, momentum+dampening+decay, nesterov).
 #include <cmath>
 #include <cstdint>
 #include <tuple>
@@ -87,9 +90,7 @@ class AdamBase : public Optimizer<T> {
               gi = std::fma(pd[i], wd, gi);
           }
           m[i] = std::fma(gi, c1, m[i] * b1);
-          const T vb = v[i] * b2;
-          const T add = c2 * gi * gi;
-          v[i] = vb + add;
+          v[i] = std::fma(c2 * gi, gi, v[i] * b2);
           T vv = v[i];
           if (ams) {
             vm[i] = std::max(vm[i], vv);
