@@ -348,6 +348,7 @@ inline std::vector<double> vls128_elevations() {
 // shifted by j/scans of their spacing) over the left gated camera's field of view and projects the returns into
 // it. A return counts when the camera sees the same surface there (|z − exact| ≤ 1 % + 5 cm), as in refined ground
 // truth. sparse: scan 0 up to sparse_max; dense: all scans up to dense_max, sparse values take precedence.
+// In fog the range shrinks to where the two-way transmission falls below ≈ 0.2 %.
 inline void render_lidar(const Scene& s, const Rig& rig, const SimConfig& cfg, const Tensor<float>& exact,
                          const Generator& noise, Tensor<float>& sparse, Tensor<float>& dense) {
   const CameraModel& cam = rig.gated_left;
@@ -376,7 +377,9 @@ inline void render_lidar(const Scene& s, const Rig& rig, const SimConfig& cfg, c
       const double el = (e0 + frac * (e1 - e0)) * deg, az = (az_lo + (ai + frac) * az_step) * deg;
       const Vec3 o = rig.lidar - Vec3{0, 0, s.speed * 0.1 * double(scan)};
       const Vec3 d{std::cos(el) * std::sin(az), std::sin(el), std::cos(el) * std::cos(az)};
-      const double maxr = scan == 0 ? cfg.sparse_max_range : cfg.dense_max_range;
+      double maxr = scan == 0 ? cfg.sparse_max_range : cfg.dense_max_range;
+      // Fog: a return needs its two-way transmission exp(−2σr) above ≈ 0.2 % (≈ 3.1/σ; 100 m at σ = 0.03).
+      if (cfg.fog > 0) maxr = std::min(maxr, 3.1 / cfg.fog);
       const Hit h = s.cast({o, d}, maxr + 20.0);
       if (h.prim == -1) continue;
       const auto nn = Generator::box_muller(noise.block(uint64_t(r)));
