@@ -87,7 +87,7 @@ TEST_CASE("OneCycleLR with SGD: lr and momentum over the whole cycle, PyTorch's 
     if (s == 19) CHECK(opt.options().lr() == doctest::Approx(0.004 / 1e4).epsilon(1e-12));
     sched.step();
   }
-  CHECK_GR_ERROR(sched.step(), "OneCycleLR:", "total steps is 20");  // epoch 20 was allowed, 21 is not
+  CHECK_GR_ERROR(sched.step(), "OneCycleLR:", "tried to step 22 times", "total steps is 20");  // epoch 20 was allowed, 21 is not
 }
 
 TEST_CASE("OneCycleLR cycles Adam's beta1; linear annealing; three phases") {

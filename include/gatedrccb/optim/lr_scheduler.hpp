@@ -8,6 +8,8 @@
 //               Python's get_lr; equals base_lr · γ^⌊last_epoch / step_size⌋ up to rounding).
 //   LambdaLR:   lr = base_lr · λ(last_epoch).
 //   OneCycleLR: Smith & Topin's 1cycle policy; see below.
+// Checked against torch 1.13: the lr (and momentum/β1) sequences of StepLR, two-phase cos OneCycleLR with SGD and
+// three-phase linear OneCycleLR with Adam are identical to the last bit.
 #include <cmath>
 #include <cstdint>
 #include <functional>
@@ -132,7 +134,7 @@ class OneCycleLR : public LRScheduler {
   double compute_lr() override {
     const int64_t s = last_epoch_;
     if (s > total_steps_)
-      fail("OneCycleLR", "tried to step ", s, " times; the specified number of total steps is ", total_steps_);
+      fail("OneCycleLR", "tried to step ", s + 1, " times; the specified number of total steps is ", total_steps_);  // PyTorch counts the initial step
     double start = 0, lr = 0, mom = 0;
     for (size_t i = 0; i < phases_.size(); ++i) {
       const Phase& ph = phases_[i];
