@@ -14,6 +14,8 @@
 #endif
 #include <Eigen/Core>
 
+#include <malloc.h>
+
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -21,6 +23,7 @@
 
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/gemm.hpp>
+#include <gatedrccb/ops/matmul.hpp>
 
 #include "bench_util.hpp"
 
@@ -97,6 +100,12 @@ std::string shape_of(const Case& c) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Eigen allocates its packing workspace on every product. With glibc's default (dynamic) mmap/trim thresholds
+  // that memory often goes back to the OS between calls, and on this project's VMs each fresh 4 KiB page costs
+  // ~50 us: Eigen direct on 256×256·256×256 took 1.1 ms instead of 0.24 ms. Keeping freed memory in the heap
+  // takes the allocator out of the comparison (both sides allocate alike); bench/README.md has the figures.
+  mallopt(M_MMAP_THRESHOLD, 128 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   std::string json = "bench_matmul.json";
   bool explore = false;
   std::string only;  // --only SUBSTRING: just the cases whose name contains it
@@ -154,6 +163,22 @@ int main(int argc, char** argv) {
                     te.median_ms / to.median_ms, "eigen direct"};
       rep.add(re);
       rep.add(ro);
+      // The public op on tensors over the same data (a fresh output each call; transposes as strided views).
+      {
+        using TF = gr::Tensor<float>;
+        TF ta = TF::from_vector({c.ta ? c.k : c.m, c.ta ? c.m : c.k}, a);
+        TF tb = TF::from_vector({c.tb ? c.n : c.k, c.tb ? c.k : c.n}, b);
+        if (c.ta) ta = TF::make_view(ta, {c.m, c.k}, {1, c.m}, 0);
+        if (c.tb) tb = TF::make_view(tb, {c.k, c.n}, {1, c.k}, 0);
+        auto op = [&] {
+          Eigen::setNbThreads(1);
+          TF r = gr::matmul(ta, tb);
+          bench::do_not_optimize(r);
+        };
+        auto [te3, tm] = time_pair(eig, op, budget);
+        rep.add({std::string("matmul op ") + c.name, shape_of(c), thr, tm, flop / tm.median_ms * 1e-6, 0,
+                 te3.median_ms / tm.median_ms, "eigen direct"});
+      }
       if (explore) {
         using T = gr::detail::GemmTiling;
         auto rows = [&](int64_t p) {
