@@ -25,6 +25,7 @@
 // then sums its bucket in that fixed order. No atomics; bitwise identical for any thread count.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "grid_sample.hpp"
@@ -60,6 +61,47 @@ void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
     }
   });
 }
+// The dot-product kernels below use GCC/Clang vector extensions (one 512-bit vector of lanes, lowered to
+// whatever the target has): auto-vectorisation of the lane-array form measured ~10× slower (GCC 12 fully unrolls
+// the lane loop and its SLP pass then gives up on four accumulators). Vectors are only passed by reference
+// (no -Wpsabi ABI notes). Other compilers take the scalar lane-array path, same summation order.
+#if defined(__GNUC__) || defined(__clang__)
+#define GATEDRCCB_CORR_VEC 1
+template <class T>
+struct CorrVec;
+template <>
+struct CorrVec<float> {
+  typedef float type __attribute__((vector_size(64)));
+};
+template <>
+struct CorrVec<double> {
+  typedef double type __attribute__((vector_size(64)));
+};
+template <class T>
+using corr_vec_t = typename CorrVec<T>::type;
+template <class T>
+inline void vload(corr_vec_t<T>& v, const T* p) {
+  std::memcpy(&v, p, sizeof v);
+}
+template <class T>
+inline void vadd_to(T* p, const corr_vec_t<T>& v) {
+  corr_vec_t<T> o;
+  std::memcpy(&o, p, sizeof o);
+  o += v;
+  std::memcpy(p, &o, sizeof o);
+}
+template <class T>
+inline T vsum(const corr_vec_t<T>& v) {
+  T t[kCorrLanes<T>];
+  std::memcpy(t, &v, sizeof t);
+  T s = T(0);
+  for (int l = 0; l < kCorrLanes<T>; ++l) s += t[l];
+  return s;
+}
+#else
+#define GATEDRCCB_CORR_VEC 0
+#endif
+
 template <class T>
 inline T lane_sum(const T* acc) {
   T s = T(0);
@@ -71,9 +113,21 @@ inline T lane_sum(const T* acc) {
 template <class T>
 inline void dot4(const T* a, const T* const* b, int64_t n, T* D) {
   constexpr int L = kCorrLanes<T>;
-  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
   const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
   int64_t c = 0;
+#if GATEDRCCB_CORR_VEC
+  using V = corr_vec_t<T>;
+  V acc0 = {}, acc1 = {}, acc2 = {}, acc3 = {}, av, r;
+  for (; c + L <= n; c += L) {
+    vload(av, a + c);
+    vload(r, b0 + c), acc0 += av * r;
+    vload(r, b1 + c), acc1 += av * r;
+    vload(r, b2 + c), acc2 += av * r;
+    vload(r, b3 + c), acc3 += av * r;
+  }
+  D[0] = vsum<T>(acc0), D[1] = vsum<T>(acc1), D[2] = vsum<T>(acc2), D[3] = vsum<T>(acc3);
+#else
+  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
   for (; c + L <= n; c += L)
     for (int l = 0; l < L; ++l) {
       const T av = a[c + l];
@@ -83,6 +137,7 @@ inline void dot4(const T* a, const T* const* b, int64_t n, T* D) {
       acc3[l] += av * b3[c + l];
     }
   D[0] = lane_sum(acc0), D[1] = lane_sum(acc1), D[2] = lane_sum(acc2), D[3] = lane_sum(acc3);
+#endif
   for (; c < n; ++c) {
     D[0] += a[c] * b0[c], D[1] += a[c] * b1[c], D[2] += a[c] * b2[c], D[3] += a[c] * b3[c];
   }
@@ -91,38 +146,104 @@ inline void dot4(const T* a, const T* const* b, int64_t n, T* D) {
 template <class T>
 inline T dot1(const T* a, const T* b, int64_t n) {
   constexpr int L = kCorrLanes<T>;
-  T acc[L] = {};
   int64_t c = 0;
+#if GATEDRCCB_CORR_VEC
+  using V = corr_vec_t<T>;
+  V acc = {}, av, r;
+  for (; c + L <= n; c += L) {
+    vload(av, a + c), vload(r, b + c);
+    acc += av * r;
+  }
+  T s = vsum<T>(acc);
+#else
+  T acc[L] = {};
   for (; c + L <= n; c += L)
     for (int l = 0; l < L; ++l) acc[l] += a[c + l] * b[c + l];
   T s = lane_sum(acc);
+#endif
   for (; c < n; ++c) s += a[c] * b[c];
   return s;
 }
 
-// Same as dot4, and at once out[c] += Σ_j w_j b_j[c] · a_scale (the left-gradient accumulation of the backward).
+// Σ_{c<n} a[c] · (Σ_j w_j b_j[c]): a bilinear sample of four tap vectors, dotted with a. Interpolating first
+// keeps one accumulator and one horizontal sum per call (the sum of four separate dot products cost more than the
+// products themselves at C_g = 64).
 template <class T>
-inline void dot4_axpy(const T* a, const T* const* b, const T* w, T a_scale, int64_t n, T* D, T* out) {
+inline T interp_dot(const T* a, const T* const* b, const T* w, int64_t n) {
   constexpr int L = kCorrLanes<T>;
-  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
   const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
-  const T w0 = w[0] * a_scale, w1 = w[1] * a_scale, w2 = w[2] * a_scale, w3 = w[3] * a_scale;
+  const T w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3];
   int64_t c = 0;
+#if GATEDRCCB_CORR_VEC
+  using V = corr_vec_t<T>;
+  V acc = {}, av, r0, r1, r2, r3;
+  for (; c + L <= n; c += L) {
+    vload(av, a + c), vload(r0, b0 + c), vload(r1, b1 + c), vload(r2, b2 + c), vload(r3, b3 + c);
+    acc += av * (w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3);
+  }
+  T s = vsum<T>(acc);
+#else
+  T acc[L] = {};
+  for (; c + L <= n; c += L)
+    for (int l = 0; l < L; ++l)
+      acc[l] += a[c + l] * (w0 * b0[c + l] + w1 * b1[c + l] + w2 * b2[c + l] + w3 * b3[c + l]);
+  T s = lane_sum(acc);
+#endif
+  for (; c < n; ++c) s += a[c] * (w0 * b0[c] + w1 * b1[c] + w2 * b2[c] + w3 * b3[c]);
+  return s;
+}
+
+// The backward's per-(pixel, candidate, group) work in one pass over the channels:
+//   gx = Σ_c a[c] · Σ_j dwx_j b_j[c],  gy = Σ_c a[c] · Σ_j dwy_j b_j[c]   (d out / d q, before the scale)
+//   out[c] += s · Σ_j w_j b_j[c]                                          (the left gradient)
+template <class T>
+inline void interp_grad(const T* a, const T* const* b, const T* w, const T* dwx, const T* dwy, T s, int64_t n, T& gx,
+                        T& gy, T* out) {
+  constexpr int L = kCorrLanes<T>;
+  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
+  const T w0 = w[0] * s, w1 = w[1] * s, w2 = w[2] * s, w3 = w[3] * s;
+  const T x0 = dwx[0], x1 = dwx[1], x2 = dwx[2], x3 = dwx[3], y0 = dwy[0], y1 = dwy[1], y2 = dwy[2], y3 = dwy[3];
+  int64_t c = 0;
+#if GATEDRCCB_CORR_VEC
+  using V = corr_vec_t<T>;
+  V ax = {}, ay = {}, av, r0, r1, r2, r3;
+  for (; c + L <= n; c += L) {
+    vload(av, a + c), vload(r0, b0 + c), vload(r1, b1 + c), vload(r2, b2 + c), vload(r3, b3 + c);
+    ax += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
+    ay += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
+    const V g = w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
+    vadd_to<T>(out + c, g);
+  }
+  gx = vsum<T>(ax), gy = vsum<T>(ay);
+#else
+  T ax[L] = {}, ay[L] = {};
   for (; c + L <= n; c += L)
     for (int l = 0; l < L; ++l) {
       const T av = a[c + l], r0 = b0[c + l], r1 = b1[c + l], r2 = b2[c + l], r3 = b3[c + l];
-      acc0[l] += av * r0;
-      acc1[l] += av * r1;
-      acc2[l] += av * r2;
-      acc3[l] += av * r3;
+      ax[l] += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
+      ay[l] += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
       out[c + l] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
     }
-  D[0] = lane_sum(acc0), D[1] = lane_sum(acc1), D[2] = lane_sum(acc2), D[3] = lane_sum(acc3);
+  gx = lane_sum(ax), gy = lane_sum(ay);
+#endif
   for (; c < n; ++c) {
     const T av = a[c], r0 = b0[c], r1 = b1[c], r2 = b2[c], r3 = b3[c];
-    D[0] += av * r0, D[1] += av * r1, D[2] += av * r2, D[3] += av * r3;
+    gx += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
+    gy += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
     out[c] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
   }
+}
+
+// Per-thread scratch that survives calls. Fresh multi-megabyte buffers cost more in page faults than the
+// kernels themselves here (measured ~1600 faults, about half the forward time, at C = 256, 96×128), so
+// temporaries live in these; every use overwrites what it reads. Slots: T 0-1 forward maps, 2-4 and 8 block rows,
+// 5-7 backward maps; int64 0-3 the gather's bucket arrays.
+template <class V>
+inline V* scratch(int slot, size_t n) {
+  thread_local std::vector<V> bufs[10];
+  std::vector<V>& b = bufs[slot];
+  if (b.size() < n) b.resize(n);
+  return b.data();
 }
 
 // Row y of image n of an N×C×H×W array, as a W×C channels-last row (and back).
@@ -150,36 +271,38 @@ void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64
 template <class T, class Taps, class Add>
 void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t H, int64_t W, T* dst, const Taps& taps, const Add& add) {
   const int64_t E = 4 * S, targets = N * H * W;
-  std::vector<int64_t> tgt(static_cast<size_t>(E));
-  std::vector<T> wt(static_cast<size_t>(E));
+  int64_t* tgt = scratch<int64_t>(0, size_t(E));
+  T* wt = scratch<T>(7, size_t(E));
   parallel_for(0, S, 4096, [&](int64_t a, int64_t b) {
-    for (int64_t s = a; s < b; ++s) taps(s, tgt.data() + 4 * s, wt.data() + 4 * s);
+    for (int64_t s = a; s < b; ++s) taps(s, tgt + 4 * s, wt + 4 * s);
   });
   // Counting sort of the taps by target, stable in tap order.
-  std::vector<int64_t> start(static_cast<size_t>(targets + 1), 0);
+  int64_t* start = scratch<int64_t>(1, size_t(targets + 1));
+  std::fill_n(start, targets + 1, int64_t(0));
   for (int64_t e = 0; e < E; ++e)
     if (tgt[size_t(e)] >= 0) ++start[size_t(tgt[size_t(e)] + 1)];
   for (int64_t t = 0; t < targets; ++t) start[size_t(t + 1)] += start[size_t(t)];
-  std::vector<int64_t> order(static_cast<size_t>(start[size_t(targets)]));
+  int64_t* order = scratch<int64_t>(2, size_t(start[size_t(targets)]));
   {
-    std::vector<int64_t> pos(start.begin(), start.end() - 1);
+    int64_t* pos = scratch<int64_t>(3, size_t(targets));
+    std::copy_n(start, targets, pos);
     for (int64_t e = 0; e < E; ++e) {
       const int64_t t = tgt[size_t(e)];
       if (t >= 0) order[size_t(pos[size_t(t)]++)] = e;
     }
   }
   parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
-    std::vector<T> buf(static_cast<size_t>(W * C));
+    T* buf = scratch<T>(8, size_t(W * C));
     for (int64_t r = r0; r < r1; ++r) {
-      std::fill(buf.begin(), buf.end(), T(0));
+      std::fill_n(buf, W * C, T(0));
       for (int64_t x = 0; x < W; ++x) {
         const int64_t t = r * W + x;
         for (int64_t i = start[size_t(t)]; i < start[size_t(t + 1)]; ++i) {
           const int64_t e = order[size_t(i)];
-          add(buf.data() + x * C, e / 4, wt[size_t(e)]);
+          add(buf + x * C, e / 4, wt[size_t(e)]);
         }
       }
-      store_row_nchw(buf.data(), dst, C, H, W, r / H, r % H);
+      store_row_nchw(buf, dst, C, H, W, r / H, r % H);
     }
   });
 }
@@ -270,17 +393,22 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   const Tensor<T> of = offsets.defined() ? offsets.detached_contiguous() : Tensor<T>();
   // Channels-last right (N×P_r×C), randomly accessed by the taps; left is transposed one row at a time into a
   // block-local buffer (no full copy). In WarpThenShift `wc` holds the warped right map, channels-last.
-  Tensor<T> rc = Tensor<T>::empty({N, Pr, C}), wc;
-  detail::to_channels_last(right.detached_contiguous().data(), rc.data(), N, C, Pr);
-  const T* R = rc.data();
+  const bool rec = autograd::should_record<T>({&left, &right, &flow, &offsets});
+  // Kept for the backward when recording, else per-thread scratch.
+  Tensor<T> rc, wc;
+  if (rec) rc = Tensor<T>::empty({N, Pr, C});
+  T* Rw = rec ? rc.data() : detail::scratch<T>(0, size_t(N * Pr * C));
+  detail::to_channels_last(right.detached_contiguous().data(), Rw, N, C, Pr);
+  const T* R = Rw;
+  T* Wd = nullptr;
   const T* F = fl.data();
   const T* O = of.defined() ? of.data() : nullptr;
   T* Y = out.data();
 
   if (!sample) {
     // Warp: wc[n, p] = Σ_j w_j right[n, tap_j] (zero outside).
-    wc = Tensor<T>::empty({N, P, C});
-    T* Wd = wc.data();
+    if (rec) wc = Tensor<T>::empty({N, P, C});
+    Wd = rec ? wc.data() : detail::scratch<T>(1, size_t(N * P * C));
     parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
       detail::BilinearTaps<T> tp;
       for (int64_t i = a; i < b; ++i) {
@@ -301,26 +429,26 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
     detail::BilinearTaps<T> tp;
     const T* taps[4];
-    T D[4];
-    std::vector<T> zero(static_cast<size_t>(C), T(0)), lrow(static_cast<size_t>(W * C));
+    T* zero = detail::scratch<T>(4, size_t(C));
+    std::fill_n(zero, C, T(0));
+    T* lrow = detail::scratch<T>(2, size_t(W * C));
     for (int64_t r = r0; r < r1; ++r) {
       const int64_t n = r / H, y = r % H;
-      detail::load_row_cl(lt.data(), lrow.data(), C, H, W, n, y);
+      detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
       for (int64_t x = 0; x < W; ++x) {
         const int64_t p = y * W + x;
-        const T* lp = lrow.data() + x * C;
+        const T* lp = lrow + x * C;
         T* yp = Y + n * G * K * P + p;
         for (int64_t k = 0; k < K; ++k) {
           if (sample) {
             detail::corr_sample_taps(geo, F, O, n, p, k, tp);
-            for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+            for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
             for (int64_t g = 0; g < G; ++g) {
               const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
-              detail::dot4(lp + g * Cg, tg, Cg, D);
-              yp[(g * K + k) * P] = (tp.w[0] * D[0] + tp.w[1] * D[1] + tp.w[2] * D[2] + tp.w[3] * D[3]) / T(Cg);
+              yp[(g * K + k) * P] = detail::interp_dot(lp + g * Cg, tg, tp.w, Cg) / T(Cg);
             }
           } else {
-            const T* wq = wc.data() + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
+            const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
             for (int64_t g = 0; g < G; ++g) yp[(g * K + k) * P] = detail::dot1(lp + g * Cg, wq + g * Cg, Cg) / T(Cg);
           }
         }
@@ -328,7 +456,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
     }
   });
 
-  if (autograd::should_record<T>({&left, &right, &flow, &offsets})) {
+  if (rec) {
     // Saved: left as given (NCHW), right channels-last, and in WarpThenShift the warped map.
     autograd::record<T>(
         out, "group_correlation", {left, right, flow, offsets},
@@ -348,10 +476,10 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
           // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g
           auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[((n * G + g) * K + k) * P + p] / T(Cg); };
           // Left channels-last in full, where a gather reads it at arbitrary pixels.
-          Tensor<T> lc;
+          T* Lw = nullptr;
           if (need[1] || (!sample && need[2])) {
-            lc = Tensor<T>::empty({N, P, C});
-            detail::to_channels_last(lt.data(), lc.data(), N, C, P);
+            Lw = detail::scratch<T>(5, size_t(N * P * C));
+            detail::to_channels_last(lt.data(), Lw, N, C, P);
           }
 
           if (sample) {
@@ -360,28 +488,30 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
               parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
                 detail::BilinearTaps<T> tp;
                 const T* taps[4];
-                T D[4];
-                std::vector<T> zero(static_cast<size_t>(C), T(0)), lrow(static_cast<size_t>(W * C)),
-                    grow(static_cast<size_t>(W * C));
+                T* zero = detail::scratch<T>(4, size_t(C));
+                std::fill_n(zero, C, T(0));
+                T* lrow = detail::scratch<T>(2, size_t(W * C));
+                T* grow = detail::scratch<T>(3, size_t(W * C));
                 for (int64_t r = r0; r < r1; ++r) {
                   const int64_t n = r / H, y = r % H;
-                  detail::load_row_cl(lt.data(), lrow.data(), C, H, W, n, y);
-                  std::fill(grow.begin(), grow.end(), T(0));
+                  detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
+                  std::fill_n(grow, W * C, T(0));
                   for (int64_t x = 0; x < W; ++x) {
                     const int64_t p = y * W + x;
-                    const T* lp = lrow.data() + x * C;
-                    T* gl = grow.data() + x * C;
+                    const T* lp = lrow + x * C;
+                    T* gl = grow + x * C;
                     T gfx = T(0), gfy = T(0);
                     for (int64_t k = 0; k < K; ++k) {
                       detail::corr_sample_taps(geo, F, O, n, p, k, tp);
-                      for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+                      for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
                       T gqx = T(0), gqy = T(0);
                       for (int64_t g = 0; g < G; ++g) {
                         const T a = coef(n, g, k, p);
                         const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
-                        detail::dot4_axpy(lp + g * Cg, tg, tp.w, a, Cg, D, gl + g * Cg);
-                        gqx += a * (tp.dwx[0] * D[0] + tp.dwx[1] * D[1] + tp.dwx[2] * D[2] + tp.dwx[3] * D[3]);
-                        gqy += a * (tp.dwy[0] * D[0] + tp.dwy[1] * D[1] + tp.dwy[2] * D[2] + tp.dwy[3] * D[3]);
+                        T gx, gy;
+                        detail::interp_grad(lp + g * Cg, tg, tp.w, tp.dwx, tp.dwy, a, Cg, gx, gy, gl + g * Cg);
+                        gqx += a * gx;
+                        gqy += a * gy;
                       }
                       if (need[3]) {
                         goff.data()[(n * 2 * K + 2 * k) * P + p] = gqx;
@@ -395,13 +525,13 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                       gflow.data()[(n * 2 + 1) * P + p] = gfy;
                     }
                   }
-                  if (need[0]) detail::store_row_nchw(grow.data(), gleft.data(), C, H, W, n, y);
+                  if (need[0]) detail::store_row_nchw(grow, gleft.data(), C, H, W, n, y);
                 }
               });
             }
             // Pass 2: right gradient, gathered per right pixel from the bucketed taps of all (n, p, k).
             if (need[1]) {
-              const T* L = lc.data();
+              const T* L = Lw;
               detail::gather_scatter<T>(
                   N * P * K, N, C, geo.Hr, geo.Wr, gright.data(),
                   [&](int64_t s, int64_t* tgt, T* w) {
@@ -429,13 +559,13 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
             // Left gradient, per row: Σ_k a_k(p) · warped[clamp(p + shift_k)].
             if (need[0]) {
               parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
-                std::vector<T> grow(static_cast<size_t>(W * C));
+                T* grow = detail::scratch<T>(3, size_t(W * C));
                 for (int64_t r = r0; r < r1; ++r) {
                   const int64_t n = r / H, y = r % H;
-                  std::fill(grow.begin(), grow.end(), T(0));
+                  std::fill_n(grow, W * C, T(0));
                   for (int64_t x = 0; x < W; ++x) {
                     const int64_t p = y * W + x;
-                    T* gl = grow.data() + x * C;
+                    T* gl = grow + x * C;
                     for (int64_t k = 0; k < K; ++k) {
                       const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
                       for (int64_t g = 0; g < G; ++g) {
@@ -444,15 +574,14 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                       }
                     }
                   }
-                  detail::store_row_nchw(grow.data(), gleft.data(), C, H, W, n, y);
+                  detail::store_row_nchw(grow, gleft.data(), C, H, W, n, y);
                 }
               });
             }
             if (need[1] || need[2]) {
               // Gradient of the warped map, gathered: the pixels p with clamp(p + shift_k) = q form a rectangle.
-              const T* L = lc.data();
-              Tensor<T> gwc = Tensor<T>::empty({N, P, C});
-              T* GW = gwc.data();
+              const T* L = Lw;
+              T* GW = detail::scratch<T>(6, size_t(N * P * C));
               auto range = [](int64_t q, int64_t d, int64_t size, int64_t& lo, int64_t& hi) {
                 lo = q == 0 ? 0 : q - d;
                 hi = q == size - 1 ? size - 1 : q - d;
@@ -485,11 +614,12 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                   detail::BilinearTaps<T> tp;
                   const T* taps[4];
                   T D[4];
-                  std::vector<T> zero(static_cast<size_t>(C), T(0));
+                  T* zero = detail::scratch<T>(4, size_t(C));
+                  std::fill_n(zero, C, T(0));
                   for (int64_t i = a; i < b; ++i) {
                     const int64_t n = i / P, p = i % P;
                     detail::corr_warp_taps(geo, F, n, p, tp);
-                    for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero.data();
+                    for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
                     detail::dot4(GW + i * C, taps, C, D);
                     gflow.data()[(n * 2 + 0) * P + p] =
                         tp.dwx[0] * D[0] + tp.dwx[1] * D[1] + tp.dwx[2] * D[2] + tp.dwx[3] * D[3];
