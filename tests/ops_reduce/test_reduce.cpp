@@ -109,6 +109,8 @@ TEST_CASE("reduction errors name the op and the shape") {
   CHECK_GR_ERROR(gr::sum(x, std::vector<int64_t>{}), "sum:", "empty dims", "[2,3]");
   CHECK_GR_ERROR(gr::mean(x, std::vector<int64_t>{}), "mean:", "empty dims", "[2,3]");
   CHECK_GR_ERROR(gr::amax(x, std::vector<int64_t>{}), "amax:", "empty dims", "[2,3]");
+  CHECK(gr::sum(x, {1}).shape() == Shape{2});
+  CHECK(gr::mean(x, int64_t(0), true).shape() == Shape{1, 3});
   CHECK_GR_ERROR(gr::sum(x, 2), "sum:", "dim 2", "[2,3]");
   CHECK_GR_ERROR(gr::mean(x, -3), "mean:", "dim -3", "[2,3]");
   CHECK_GR_ERROR(gr::sum(x, {0, -2}), "sum:", "repeats", "[2,3]");
