@@ -19,6 +19,14 @@
 #include "gemm.hpp"
 #include "kernels.hpp"
 
+// As in gemm.hpp: GCC 12's -Wmaybe-uninitialized false positive inside Eigen's inlined AVX-512 code (the
+// vectorised exp of φ below), silenced for this header only.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <Eigen/Core>
+
 namespace gatedrccb {
 
 // ---- scaled dot-product attention -----------------------------------------------------------------------------
@@ -119,14 +127,26 @@ namespace detail {
 // φ(t) = elu(t) + 1 = t + 1 for t > 0, exp(t) otherwise; φ'(t) = 1 for t > 0, exp(t) = φ(t) otherwise, so the
 // derivative is recovered from φ alone: φ > 1 exactly when t > 0.
 template <class T>
-T elu_plus_one(T t) {
-  return t > T(0) ? t + T(1) : std::exp(t);
-}
-template <class T>
 T elu_plus_one_grad_from_phi(T phi) {
   return phi > T(1) ? T(1) : phi;
 }
 constexpr double kLinearAttentionEps = 1e-6;
+
+// dst (rows×cols, contiguous) = φ(src) for a row-strided src (row r at src + r·ld); Eigen's vectorised exp.
+template <class T>
+void phi_rows(const T* src, int64_t rows, int64_t cols, int64_t ld, T* dst) {
+  using Arr = Eigen::Array<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::Map<const Arr, 0, Eigen::OuterStride<>> in(src, rows, cols, Eigen::OuterStride<>(ld));
+  Eigen::Map<Arr> out(dst, rows, cols);
+  // max(t, 0) + exp(min(t, 0)) is t + 1 for t > 0 and exp(t) otherwise, exactly (exp(0) = 1), and vectorises.
+  out = in.max(T(0)) + in.min(T(0)).exp();
+}
+// dst (rows×cols, contiguous) = src / div for a row-strided src.
+template <class T>
+void scaled_rows(const T* src, int64_t rows, int64_t cols, int64_t ld, T div, T* dst) {
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t c = 0; c < cols; ++c) dst[r * cols + c] = src[r * ld + c] / div;
+}
 }  // namespace detail
 
 template <class T>
@@ -145,40 +165,38 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
   const int64_t HD = H * D, HDv = H * Dv;
   const int64_t grain = grain_for((L + S) * D * Dv + 1, 32768, 1);
   const Tensor<T> qc = q.detached_contiguous(), kc = k.detached_contiguous(), vc = v.detached_contiguous();
-  // φ(q), φ(k), v' = v / S and, per (n, h), KV (D×Dv), Σ_s φ(k_s) (D) and Z (L): what backward needs.
-  Tensor<T> pq = detail::map(qc, [](T t) { return detail::elu_plus_one(t); });
-  Tensor<T> pk = detail::map(kc, [](T t) { return detail::elu_plus_one(t); });
   const T Sd = T(S);
-  Tensor<T> vs = detail::map(vc, [Sd](T t) { return t / Sd; });
+  // Per (n, h): KV (D×Dv), Σ_s φ(k_s) (D) and Z (L), kept for backward (which recomputes φ from q, k, v).
   auto KV = std::make_shared<std::vector<T>>(size_t(N * H * D * Dv));
   auto ksum = std::make_shared<std::vector<T>>(size_t(N * H * D));
   auto Z = std::make_shared<std::vector<T>>(size_t(N * H * L));
   Tensor<T> out = Tensor<T>::empty({N, L, H, Dv});
   {
-    const T *fq = pq.data(), *fk = pk.data(), *fv = vs.data();
+    const T *rq = qc.data(), *rk = kc.data(), *rv = vc.data();
     T* po = out.data();
     parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
+      std::vector<T> fq(static_cast<size_t>(L * D)), fk(static_cast<size_t>(S * D)), fv(static_cast<size_t>(S * Dv));
+      std::vector<A> acc(static_cast<size_t>(D));
       for (int64_t b = b0; b < b1; ++b) {
         const int64_t n = b / H, h = b % H;
-        const T* qb = fq + n * L * HD + h * D;  // rows l at stride HD
-        const T* kb = fk + n * S * HD + h * D;
-        const T* vb = fv + n * S * HDv + h * Dv;
-        T* ob = po + n * L * HDv + h * Dv;
+        T* ob = po + n * L * HDv + h * Dv;  // rows l at stride H·Dv
         T* kv = KV->data() + b * D * Dv;
         T* ks = ksum->data() + b * D;
         T* z = Z->data() + b * L;
-        detail::gemm_serial<T>(true, false, D, Dv, S, T(1), kb, HD, vb, HDv, T(0), kv, Dv);
-        for (int64_t d = 0; d < D; ++d) {
-          A acc = 0;
-          for (int64_t s2 = 0; s2 < S; ++s2) acc += A(kb[s2 * HD + d]);
-          ks[d] = T(acc);
-        }
+        detail::phi_rows(rk + n * S * HD + h * D, S, D, HD, fk.data());
+        detail::scaled_rows(rv + n * S * HDv + h * Dv, S, Dv, HDv, Sd, fv.data());  // v' = v / S
+        detail::phi_rows(rq + n * L * HD + h * D, L, D, HD, fq.data());
+        detail::gemm_serial<T>(true, false, D, Dv, S, T(1), fk.data(), D, fv.data(), Dv, T(0), kv, Dv);
+        std::fill(acc.begin(), acc.end(), A(0));
+        for (int64_t s2 = 0; s2 < S; ++s2)
+          for (int64_t d = 0; d < D; ++d) acc[size_t(d)] += A(fk[size_t(s2 * D + d)]);
+        for (int64_t d = 0; d < D; ++d) ks[d] = T(acc[size_t(d)]);
         for (int64_t l = 0; l < L; ++l) {
           A den = 0;
-          for (int64_t d = 0; d < D; ++d) den += A(qb[l * HD + d]) * A(ks[d]);
+          for (int64_t d = 0; d < D; ++d) den += A(fq[size_t(l * D + d)]) * A(ks[d]);
           z[l] = T(A(1) / (den + A(detail::kLinearAttentionEps)));
         }
-        detail::gemm_serial<T>(false, false, L, Dv, D, T(1), qb, HD, kv, Dv, T(0), ob, HDv);
+        detail::gemm_serial<T>(false, false, L, Dv, D, T(1), fq.data(), D, kv, Dv, T(0), ob, HDv);
         for (int64_t l = 0; l < L; ++l) {
           const T f = z[l] * Sd;
           for (int64_t e = 0; e < Dv; ++e) ob[l * HDv + e] *= f;
@@ -187,27 +205,27 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
     });
   }
   if (autograd::should_record<T>({&q, &k, &v})) {
+    const Tensor<T> qs = qc.detach(), ks_in = kc.detach(), vs_in = vc.detach();
     autograd::record<T>(out, op, {q, k, v}, [=](const Tensor<T>& g_in, const std::vector<bool>& need) {
       const Tensor<T> g = g_in.detached_contiguous();
       Tensor<T> dq = need[0] ? Tensor<T>::empty({N, L, H, D}) : Tensor<T>();
       Tensor<T> dk = need[1] ? Tensor<T>::empty({N, S, H, D}) : Tensor<T>();
       Tensor<T> dv = need[2] ? Tensor<T>::empty({N, S, H, Dv}) : Tensor<T>();
-      const T *fq = pq.data(), *fk = pk.data(), *fv = vs.data(), *pg = g.data();
+      const T *rq = qs.data(), *rk = ks_in.data(), *rv = vs_in.data(), *pg = g.data();
       parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
+        std::vector<T> fq(static_cast<size_t>(L * D)), fk(static_cast<size_t>(S * D)), fv(static_cast<size_t>(S * Dv));
         std::vector<T> num(static_cast<size_t>(L * Dv)), dnum(static_cast<size_t>(L * Dv)),
             dden(static_cast<size_t>(L)), dkv(static_cast<size_t>(D * Dv)), dks(static_cast<size_t>(D)),
-            tmp(static_cast<size_t>(std::max(L, S) * std::max(D, Dv)));
+            tmp(static_cast<size_t>(std::max(L, S) * D));
         for (int64_t b = b0; b < b1; ++b) {
           const int64_t n = b / H, h = b % H;
-          const T* qb = fq + n * L * HD + h * D;
-          const T* kb = fk + n * S * HD + h * D;
-          const T* vb = fv + n * S * HDv + h * Dv;
           const T* gb = pg + n * L * HDv + h * Dv;
           const T* kv = KV->data() + b * D * Dv;
           const T* ks = ksum->data() + b * D;
           const T* z = Z->data() + b * L;
+          detail::phi_rows(rq + n * L * HD + h * D, L, D, HD, fq.data());
           // out = S · num · Z with num = φ(q) KV:  dnum = g · S · Z,  dden = -(Σ_e g·num) · S · Z²
-          detail::gemm_serial<T>(false, false, L, Dv, D, T(1), qb, HD, kv, Dv, T(0), num.data(), Dv);
+          detail::gemm_serial<T>(false, false, L, Dv, D, T(1), fq.data(), D, kv, Dv, T(0), num.data(), Dv);
           for (int64_t l = 0; l < L; ++l) {
             A a = 0;
             const T f = Sd * z[l];
@@ -219,10 +237,10 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
             dden[size_t(l)] = T(-a * A(Sd) * A(z[l]) * A(z[l]));
           }
           // dKV = φ(q)ᵀ dnum, dΣφ(k) = φ(q)ᵀ dden
-          detail::gemm_serial<T>(true, false, D, Dv, L, T(1), qb, HD, dnum.data(), Dv, T(0), dkv.data(), Dv);
+          detail::gemm_serial<T>(true, false, D, Dv, L, T(1), fq.data(), D, dnum.data(), Dv, T(0), dkv.data(), Dv);
           for (int64_t d = 0; d < D; ++d) {
             A acc = 0;
-            for (int64_t l = 0; l < L; ++l) acc += A(dden[size_t(l)]) * A(qb[l * HD + d]);
+            for (int64_t l = 0; l < L; ++l) acc += A(dden[size_t(l)]) * A(fq[size_t(l * D + d)]);
             dks[size_t(d)] = T(acc);
           }
           if (need[0]) {  // dφ(q) = dnum KVᵀ + dden ⊗ Σφ(k), times φ'(q)
@@ -231,19 +249,21 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
             for (int64_t l = 0; l < L; ++l)
               for (int64_t d = 0; d < D; ++d)
                 dqb[l * HD + d] = (tmp[size_t(l * D + d)] + dden[size_t(l)] * ks[d]) *
-                                  detail::elu_plus_one_grad_from_phi(qb[l * HD + d]);
+                                  detail::elu_plus_one_grad_from_phi(fq[size_t(l * D + d)]);
           }
+          if (need[1] || need[2]) detail::phi_rows(rk + n * S * HD + h * D, S, D, HD, fk.data());
           if (need[1]) {  // dφ(k) = v' dKVᵀ + 1 ⊗ dΣφ(k), times φ'(k)
-            detail::gemm_serial<T>(false, true, S, D, Dv, T(1), vb, HDv, dkv.data(), Dv, T(0), tmp.data(), D);
+            detail::scaled_rows(rv + n * S * HDv + h * Dv, S, Dv, HDv, Sd, fv.data());
+            detail::gemm_serial<T>(false, true, S, D, Dv, T(1), fv.data(), Dv, dkv.data(), Dv, T(0), tmp.data(), D);
             T* dkb = dk.data() + n * S * HD + h * D;
             for (int64_t s2 = 0; s2 < S; ++s2)
               for (int64_t d = 0; d < D; ++d)
                 dkb[s2 * HD + d] = (tmp[size_t(s2 * D + d)] + dks[size_t(d)]) *
-                                   detail::elu_plus_one_grad_from_phi(kb[s2 * HD + d]);
+                                   detail::elu_plus_one_grad_from_phi(fk[size_t(s2 * D + d)]);
           }
           if (need[2]) {  // dv' = φ(k) dKV, dv = dv' / S
             T* dvb = dv.data() + n * S * HDv + h * Dv;
-            detail::gemm_serial<T>(false, false, S, Dv, D, T(1) / Sd, kb, HD, dkv.data(), Dv, T(0), dvb, HDv);
+            detail::gemm_serial<T>(false, false, S, Dv, D, T(1) / Sd, fk.data(), D, dkv.data(), Dv, T(0), dvb, HDv);
           }
         }
       });
@@ -254,3 +274,7 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
 }
 
 }  // namespace gatedrccb
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif

@@ -273,25 +273,40 @@ void per_channel_param_grads(const NormLayout& l, const std::vector<SegSums<acc_
   }
 }
 
-// Weight and bias gradients of layer norm's per-element affine: dw[k] = Σ_r dy[r,k]·xhat[r,k], db[k] = Σ_r dy[r,k];
-// blocks of k, each looping the rows in order.
+// Weight and bias gradients of layer norm's per-element affine: dw[k] = Σ_r dy[r,k]·xhat[r,k], db[k] = Σ_r dy[r,k].
+// Blocks of rows (at most kMaxRowBlocks, sizes from R and K only) keep partial sums over all K, combined in block
+// order afterwards.
+constexpr int64_t kMaxRowBlocks = 64;
 template <class T>
 void per_elem_param_grads(const NormStats<T>& st, int64_t R, int64_t K, const T* x, const T* g, T* dw, T* db) {
   using A = acc_t<T>;
-  parallel_for(0, K, grain_for(std::max<int64_t>(R, 1), 32768, 16), [&](int64_t k0, int64_t k1) {
-    std::vector<A> sw(size_t(k1 - k0), A(0)), sb(size_t(k1 - k0), A(0));
-    for (int64_t r = 0; r < R; ++r) {
+  if (K == 0) return;
+  const int64_t rows = std::max<int64_t>({int64_t(1), (R + kMaxRowBlocks - 1) / kMaxRowBlocks, 32768 / K});
+  const int64_t nb = num_blocks(0, R, rows);
+  std::vector<A> pw(size_t(nb * K), A(0)), pb(size_t(nb * K), A(0));
+  parallel_for(0, R, rows, [&](int64_t r0, int64_t r1) {
+    const int64_t blk = r0 / rows;
+    A* sw = pw.data() + blk * K;
+    A* sb = pb.data() + blk * K;
+    for (int64_t r = r0; r < r1; ++r) {
       const A mean = st.mean[size_t(r)], rstd = st.rstd[size_t(r)];
       const T* xr = x + r * K;
       const T* gr = g + r * K;
-      for (int64_t k = k0; k < k1; ++k) {
-        sw[size_t(k - k0)] += A(gr[k]) * (A(xr[k]) - mean) * rstd;
-        sb[size_t(k - k0)] += A(gr[k]);
+      for (int64_t k = 0; k < K; ++k) {
+        sw[k] += A(gr[k]) * (A(xr[k]) - mean) * rstd;
+        sb[k] += A(gr[k]);
       }
     }
+  });
+  parallel_for(0, K, 4096, [&](int64_t k0, int64_t k1) {
     for (int64_t k = k0; k < k1; ++k) {
-      if (dw) dw[k] = T(sw[size_t(k - k0)]);
-      if (db) db[k] = T(sb[size_t(k - k0)]);
+      A w = 0, b = 0;
+      for (int64_t blk = 0; blk < nb; ++blk) {
+        w += pw[size_t(blk * K + k)];
+        b += pb[size_t(blk * K + k)];
+      }
+      if (dw) dw[k] = T(w);
+      if (db) db[k] = T(b);
     }
   });
 }
