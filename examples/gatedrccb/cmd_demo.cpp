@@ -1,9 +1,8 @@
 // `gatedrccb demo`: the Quick-start main job until the network exists. Simulates a small day and a small night
 // frame (this project's dataset layout, under OUT/dataset), writes the pictures (contact sheet, gated slices as
 // RGB, colourised depth, error maps) and a metrics table of a simple baseline — depth from the gated slices'
-// intensity ratios (imaging/ratio_depth.hpp) — against the ground truth. The metrics (RMSE, MAE, ARD, δ1 as
-// IMAGING.md defines them: ground truth > 0 and in range, predictions clipped to [0.1, 250] m, per frame) are
-// computed in this file, because eval/ had not landed when it was written.
+// intensity ratios (imaging/ratio_depth.hpp) — against the ground truth, with the paper's metrics and ranges
+// from eval/metrics.hpp (ground truth > 0 and in range, predictions clipped to [0.1, 250] m).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include <gatedrccb/data/own_layout.hpp>
+#include <gatedrccb/eval/metrics.hpp>
 #include <gatedrccb/imaging/ratio_depth.hpp>
 #include <gatedrccb/imaging/simulator.hpp>
 #include <gatedrccb/imaging/visualize.hpp>
@@ -28,26 +28,6 @@ struct DemoOptions {
   int threads = 0;
 };
 
-struct Metrics {
-  double rmse = NAN, mae = NAN, ard = NAN, d1 = NAN;
-  int64_t n = 0;
-};
-
-Metrics depth_metrics(const gatedrccb::Tensor<float>& pred, const gatedrccb::Tensor<float>& gt, double lo, double hi) {
-  Metrics m;
-  const auto p = pred.to_vector(), g = gt.to_vector();
-  double se = 0, ae = 0, re = 0, d1 = 0;
-  for (size_t i = 0; i < g.size(); ++i) {
-    if (!(g[i] > 0) || g[i] < lo || g[i] > hi) continue;
-    const double pv = std::min(250.0, std::max(0.1, double(p[i]))), gv = g[i];
-    se += (pv - gv) * (pv - gv), ae += std::abs(pv - gv), re += std::abs(pv - gv) / gv;
-    d1 += std::max(pv / gv, gv / pv) < 1.25 ? 1.0 : 0.0;
-    ++m.n;
-  }
-  if (m.n) m.rmse = std::sqrt(se / m.n), m.mae = ae / m.n, m.ard = re / m.n, m.d1 = 100.0 * d1 / m.n;
-  return m;
-}
-
 int run_demo(const DemoOptions& o) {
   using namespace gatedrccb;
   using namespace gatedrccb::imaging;
@@ -61,7 +41,7 @@ int run_demo(const DemoOptions& o) {
   io::save_calibration(ds + "/calib.json", data::rig_calibration(Rig::make(o.scale), cfg));
   struct Row {
     std::string cond, gt;
-    Metrics m;
+    eval::Metrics m;
   };
   std::vector<Row> rows;
   nlohmann::json js = nlohmann::json::array();
@@ -74,11 +54,9 @@ int run_demo(const DemoOptions& o) {
     const std::string id = data::frame_id(uint64_t(i)), tag = night ? "night" : "day";
     data::write_frame(ds, id, f);
     frames.emplace_back(uint64_t(i), night);
-    // Baseline: ratio depth from the left slices and the long passive capture.
-    const int64_t h = f.passive_left.size(1), w = f.passive_left.size(2);
-    std::vector<float> pl(f.passive_left.data() + h * w, f.passive_left.data() + 2 * h * w);
+    // Baseline: ratio depth from the left slices and the passive captures.
     const auto& ex = night ? cfg.gated.exposure_night_us : cfg.gated.exposure_day_us;
-    const Tensor<float> pred = ratio_depth(f.gated_left, Tensor<float>::from_vector({1, h, w}, pl), ex[1], cfg.gated);
+    const Tensor<float> pred = ratio_depth(f.gated_left, f.passive_left, ex, cfg.gated);
     data::detail::save_npy_f32(o.out + "/baseline_ratio_depth_" + tag + ".npy", pred);
     save_rgb(pics + "/contact_sheet_" + tag + ".png", contact_sheet(f));
     save_rgb(pics + "/gated_slices_rgb_" + tag + ".png", slices_rgb(f.gated_left));
@@ -89,26 +67,29 @@ int run_demo(const DemoOptions& o) {
     const struct {
       const char* name;
       const Tensor<float>* gt;
-      double lo, hi;
-    } evals[] = {{"sparse LiDAR 0-160 m", &f.lidar_sparse, 0, 160},
-                 {"accumulated LiDAR 0-220 m", &f.lidar_dense, 0, 220},
-                 {"accumulated LiDAR 100-220 m", &f.lidar_dense, 100, 220}};
+      eval::EvalRange range;
+    } evals[] = {{"sparse LiDAR 0-160 m", &f.lidar_sparse, eval::range_sparse_0_160()},
+                 {"accumulated LiDAR 0-220 m", &f.lidar_dense, eval::range_accumulated_0_220()},
+                 {"accumulated LiDAR 100-220 m", &f.lidar_dense, eval::range_accumulated_100_220()}};
     for (const auto& e : evals) {
-      const Metrics m = depth_metrics(pred, *e.gt, e.lo, e.hi);
+      const eval::Metrics m = eval::depth_metrics(pred, *e.gt, e.range);
       rows.push_back({tag, e.name, m});
-      js.push_back({{"daytime", tag}, {"ground_truth", e.name}, {"points", m.n}, {"rmse_m", m.rmse},
-                    {"mae_m", m.mae}, {"ard", m.ard}, {"delta1_pct", m.d1}});
+      js.push_back({{"daytime", tag}, {"ground_truth", e.name}, {"points", m.points}, {"rmse_m", m.rmse},
+                    {"mae_m", m.mae}, {"ard", m.ard}, {"delta1_pct", m.delta1}, {"delta2_pct", m.delta2},
+                    {"delta3_pct", m.delta3}});
     }
   }
   data::write_splits(ds, frames);
   std::string md = "# gatedrccb demo: gated intensity-ratio baseline vs. simulated ground truth\n\n";
   md += "Scale " + std::to_string(o.scale) + ", seed " + std::to_string(o.seed) +
         "; one frame per condition; predictions clipped to [0.1, 250] m.\n\n";
-  md += "| daytime | ground truth | points | RMSE [m] | MAE [m] | ARD | δ1 [%] |\n|---|---|---:|---:|---:|---:|---:|\n";
+  md += "| daytime | ground truth | points | RMSE [m] | MAE [m] | ARD | δ1 [%] | δ2 [%] | δ3 [%] |\n"
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
   char buf[256];
   for (const Row& r : rows) {
-    std::snprintf(buf, sizeof(buf), "| %s | %s | %lld | %.2f | %.2f | %.3f | %.1f |\n", r.cond.c_str(), r.gt.c_str(),
-                  static_cast<long long>(r.m.n), r.m.rmse, r.m.mae, r.m.ard, r.m.d1);
+    std::snprintf(buf, sizeof(buf), "| %s | %s | %lld | %.2f | %.2f | %.3f | %.1f | %.1f | %.1f |\n", r.cond.c_str(),
+                  r.gt.c_str(), static_cast<long long>(r.m.points), r.m.rmse, r.m.mae, r.m.ard, r.m.delta1,
+                  r.m.delta2, r.m.delta3);
     md += buf;
   }
   io::write_file_atomic(o.out + "/metrics.md", md, "demo");

@@ -169,17 +169,19 @@ TEST_CASE("ratio_depth recovers the range of noise-free slices, whatever the alb
   const GatingConfig& g = s.gating;
   const std::vector<double> zs = {5, 12, 25, 40, 60, 80, 100, 130};
   const int64_t n = int64_t(zs.size());
-  Tensor<float> sl = Tensor<float>::empty({3, 1, n}), pl = Tensor<float>::empty({1, 1, n});
+  Tensor<float> sl = Tensor<float>::empty({3, 1, n}), pl = Tensor<float>::empty({2, 1, n});
   for (int64_t i = 0; i < n; ++i) {
-    const double alpha = 0.1 + 0.05 * double(i), L = 0.02 * double(i);
+    const double alpha = 0.1 + 0.05 * double(i), L = 0.02 * double(i) * (i > 3 ? 8 : 1);
     const double lam = s.passive_gain * s.ambient_us * L;
-    pl.data()[i] = float((s.passive_dark + s.passive_gain * 108.0 * L) * 1023.0);
+    pl.data()[i] = float(std::round((s.passive_dark + s.passive_gain * 21.0 * L) * 1023.0));
+    // The long capture saturates for the brighter half: the short one must take over.
+    pl.data()[n + i] = float(std::min(1023.0, (s.passive_dark + s.passive_gain * 108.0 * L) * 1023.0));
     for (int k = 0; k < 3; ++k)
       sl.data()[k * n + i] = float(std::min(1.0, alpha * gating_profile(g, k, zs[size_t(i)]) + lam + g.dark[size_t(k)]) * 1023.0);
   }
   RatioDepthOptions o;
   o.min_signal = 1e-4;
-  const auto d = ratio_depth(sl, pl, 108.0, s, o).to_vector();
-  for (int64_t i = 0; i < n; ++i) CHECK(d[size_t(i)] == doctest::Approx(zs[size_t(i)]).epsilon(0.02));
-  CHECK_GR_ERROR(ratio_depth(Tensor<float>::zeros({2, 1, 3}), pl, 108.0), "ratio_depth:", "[2,1,3]");
+  const auto d = ratio_depth(sl, pl, {21.0, 108.0}, s, o).to_vector();
+  for (int64_t i = 0; i < n; ++i) CHECK(d[size_t(i)] == doctest::Approx(zs[size_t(i)]).epsilon(0.03));
+  CHECK_GR_ERROR(ratio_depth(Tensor<float>::zeros({2, 1, 3}), pl, {21.0, 108.0}), "ratio_depth:", "[2,1,3]");
 }

@@ -2,7 +2,7 @@
 // A simple, learning-free baseline: depth from the gated slices' intensity ratios (the classic range-gated idea;
 // the demo's reference numbers). Per pixel: remove the dark level D_k and the ambient Λ (estimated from the long
 // passive capture: Λ ≈ (P − D_p)·ambient_us / t_long, the same ambient both see), then the albedo cancels in
-// r_k = s_k / Σ s_j, and z is the range whose normalised profile C_k(z)/Σ_j C_j(z) is closest to r (a table over
+// r_k = s_k / Σ s_j (where the long capture saturates, the short one estimates Λ), and z is the range whose normalised profile C_k(z)/Σ_j C_j(z) is closest to r (a table over
 // [z_min, z_max]). Pixels whose gated signal Σ s_k is below `min_signal` (normalised units) get no estimate
 // (0), or with `fill` the median of the other estimates (measured on the demo frames: better than filling with
 // z_max, because most low-signal pixels are dark road at grazing angles, not sky).
@@ -24,15 +24,21 @@ struct RatioDepthOptions {
   bool fill = true;
 };
 
-// slices: 3×H×W in DN; passive_long: 1×H×W in DN captured with exposure_us. Returns 1×H×W depth [m].
-inline Tensor<float> ratio_depth(const Tensor<float>& slices, const Tensor<float>& passive_long, double exposure_us,
-                                 const GatedSensorConfig& sensor = {}, const RatioDepthOptions& opt = {}) {
+// slices: 3×H×W in DN; passive: 2×H×W in DN (short, long exposure, as the simulator writes them) captured with
+// exposures_us; a 1×H×W passive is taken as the long capture alone. Returns 1×H×W depth [m].
+inline Tensor<float> ratio_depth(const Tensor<float>& slices, const Tensor<float>& passive,
+                                 std::array<double, 2> exposures_us, const GatedSensorConfig& sensor = {},
+                                 const RatioDepthOptions& opt = {}) {
   check(slices.defined() && slices.dim() == 3 && slices.size(0) == 3, "ratio_depth", "slices must be 3×H×W, got ",
         slices.defined() ? slices.shape() : Shape{});
   const int64_t h = slices.size(1), w = slices.size(2), hw = h * w;
-  check(passive_long.defined() && passive_long.shape() == Shape{1, h, w}, "ratio_depth", "passive capture ",
-        passive_long.defined() ? passive_long.shape() : Shape{}, " must be [1,", h, ",", w, "]");
-  check(exposure_us > 0 && opt.z_max > opt.z_min && opt.step > 0, "ratio_depth", "bad exposure or range");
+  check(passive.defined() && passive.dim() == 3 && (passive.size(0) == 1 || passive.size(0) == 2) &&
+            passive.size(1) == h && passive.size(2) == w,
+        "ratio_depth", "passive captures ", passive.defined() ? passive.shape() : Shape{}, " must be [2,", h, ",", w,
+        "] or [1,", h, ",", w, "]");
+  check(exposures_us[0] > 0 && exposures_us[1] > 0 && opt.z_max > opt.z_min && opt.step > 0, "ratio_depth",
+        "bad exposures or range");
+  const bool two = passive.size(0) == 2;
   const GatingConfig& g = sensor.gating;
   std::vector<std::array<float, 3>> table;
   std::vector<float> zs;
@@ -43,14 +49,16 @@ inline Tensor<float> ratio_depth(const Tensor<float>& slices, const Tensor<float
     table.push_back({float(c0 / s), float(c1 / s), float(c2 / s)});
     zs.push_back(float(z));
   }
-  const Tensor<float> sc = slices.detached_contiguous(), pc = passive_long.detached_contiguous();
+  const Tensor<float> sc = slices.detached_contiguous(), pc = passive.detached_contiguous();
   Tensor<float> out = Tensor<float>::empty({1, h, w});
   const float *sp = sc.data(), *pp = pc.data();
   float* o = out.data();
-  const double amb = sensor.ambient_us / exposure_us;
   parallel_for(0, hw, 256, [&](int64_t b, int64_t e) {
     for (int64_t i = b; i < e; ++i) {
-      const double lam = std::max(0.0, pp[i] / 1023.0 - sensor.passive_dark) * amb;
+      const double plong = pp[(two ? hw : 0) + i];
+      const bool use_short = two && plong >= 1000.0;
+      const double pv = use_short ? pp[i] : plong, ex = use_short ? exposures_us[0] : exposures_us[1];
+      const double lam = std::max(0.0, pv / 1023.0 - sensor.passive_dark) * sensor.ambient_us / ex;
       double s[3], tot = 0;
       for (int k = 0; k < 3; ++k) {
         s[k] = std::max(0.0, sp[k * hw + i] / 1023.0 - g.dark[size_t(k)] - lam);
