@@ -1,0 +1,138 @@
+#pragma once
+// Reader for the Gated2Depth layout (reference/gated.md §3.1; DENSE download of gruberto/Gated2Depth):
+//   ROOT/data/real/gated{0,1,2}_10bit/<id>.png          16-bit PNG holding 10-bit values 0..1023 (720×1280)
+//   ROOT/data/real/depth_hdl64_gated_compressed/<id>.npz  key arr_0, float32 720×1280 z-depth [m], 0 = no point
+//   ROOT/data/sim/{gated{0,1,2}_10bit, depth_compressed}  the synthetic (GTA V) part, dense depth
+//   ROOT/splits/{real,syn}_{train,val,test}_{day,night}.txt  one 5-digit id per line
+// Gated values are normalised as every gated loader does, clip(DN, 0, 1023) / 1023. Everything is validated
+// (one channel, 16 bits, equal sizes, finite non-negative depth of the gated size) and errors name the file.
+#include <sys/stat.h>
+
+#include <string>
+#include <vector>
+
+#include "../io/atomic_file.hpp"
+#include "../io/image.hpp"
+#include "npz.hpp"
+
+namespace gatedrccb::data {
+
+struct Gated2DepthLayout {
+  std::string root;
+  bool real = true;  // false: the synthetic part
+  std::string data_dir() const { return root + (real ? "/data/real" : "/data/sim"); }
+  std::string gated_path(int k, const std::string& id) const {
+    return data_dir() + "/gated" + std::to_string(k) + "_10bit/" + id + ".png";
+  }
+  std::string lidar_path(const std::string& id) const {
+    return data_dir() + (real ? "/depth_hdl64_gated_compressed/" : "/depth_compressed/") + id + ".npz";
+  }
+  std::string split_path(const std::string& name) const { return root + "/splits/" + name + ".txt"; }
+};
+
+struct IdEntry {
+  std::string id;
+  bool night = false;
+};
+
+namespace detail {
+inline bool regular_file(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+// Lines of a text file, CR/LF and trailing blanks removed, empty lines skipped.
+inline std::vector<std::string> text_lines(const std::string& path, const char* op) {
+  const auto b = io::read_file_bytes(path, op);
+  std::vector<std::string> out;
+  std::string line;
+  auto flush = [&]() {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
+    if (!line.empty()) out.push_back(line);
+    line.clear();
+  };
+  for (unsigned char c : b) {
+    if (c == '\n') flush();
+    else line += char(c);
+  }
+  flush();
+  return out;
+}
+
+inline bool all_digits(const std::string& s) {
+  if (s.empty()) return false;
+  for (char c : s)
+    if (c < '0' || c > '9') return false;
+  return true;
+}
+
+// One 10-bit gated capture as 1×H×W in [0, 1].
+inline Tensor<float> load_gated10(const std::string& path, const char* op) {
+  const io::ImageInfo info = io::image_info(path);
+  if (info.channels != 1) fail(op, path, ": expected one channel, got ", info.channels);
+  if (info.bit_depth != 16) fail(op, path, ": expected 16-bit samples (10-bit values), got ", info.bit_depth);
+  Tensor<float> t = io::load_image<float>(path);
+  float* p = t.data();
+  for (int64_t i = 0; i < t.numel(); ++i) p[i] = std::min(p[i], 1023.f) / 1023.f;
+  return t;
+}
+
+// An .npz depth map (arr_0, H×W or 1×H×W) as 1×H×W metres; finite and >= 0.
+inline Tensor<float> load_npz_depth(const std::string& path, const char* op) {
+  Tensor<float> t = load_npz<float>(path, "arr_0");
+  if (t.dim() == 2) t = Tensor<float>::make_view(t, {1, t.size(0), t.size(1)}, {t.numel(), t.size(1), 1}, 0);
+  if (t.dim() != 3 || t.size(0) != 1) fail(op, path, ": expected an H×W depth map, got ", t.shape());
+  const float* p = t.data();
+  for (int64_t i = 0; i < t.numel(); ++i)
+    if (!std::isfinite(p[i]) || p[i] < 0) fail(op, path, ": depth ", p[i], " at element ", i, " is not finite and >= 0");
+  return t;
+}
+
+inline Tensor<float> stack3(const std::vector<Tensor<float>>& cs, const std::vector<std::string>& paths,
+                            const char* op) {
+  const int64_t h = cs[0].size(1), w = cs[0].size(2);
+  Tensor<float> out = Tensor<float>::empty({int64_t(cs.size()), h, w});
+  for (size_t k = 0; k < cs.size(); ++k) {
+    if (cs[k].size(1) != h || cs[k].size(2) != w)
+      fail(op, paths[k], " is ", cs[k].shape(), " but ", paths[0], " is ", cs[0].shape());
+    std::copy(cs[k].data(), cs[k].data() + h * w, out.data() + int64_t(k) * h * w);
+  }
+  return out;
+}
+}  // namespace detail
+
+// ids of ROOT/splits/<name>.txt; night when the name says so (real_test_night, ...).
+inline std::vector<IdEntry> read_gated2depth_split(const Gated2DepthLayout& l, const std::string& name) {
+  const std::string path = l.split_path(name);
+  std::vector<IdEntry> out;
+  const bool night = name.find("night") != std::string::npos;
+  for (const auto& s : detail::text_lines(path, "read_gated2depth_split")) {
+    if (!detail::all_digits(s)) fail("read_gated2depth_split", path, ": bad sample id '", s, "'");
+    out.push_back({s, night});
+  }
+  return out;
+}
+
+struct Gated2DepthFrame {
+  Tensor<float> gated;  // 3×H×W, slices 0..2, in [0, 1]
+  Tensor<float> depth;  // 1×H×W metres (0 = no LiDAR point; dense for the synthetic part)
+};
+
+inline Gated2DepthFrame read_gated2depth_frame(const Gated2DepthLayout& l, const std::string& id) {
+  const char* op = "read_gated2depth_frame";
+  std::vector<Tensor<float>> cs;
+  std::vector<std::string> paths;
+  for (int k = 0; k < 3; ++k) {
+    paths.push_back(l.gated_path(k, id));
+    cs.push_back(detail::load_gated10(paths.back(), op));
+  }
+  Gated2DepthFrame f;
+  f.gated = detail::stack3(cs, paths, op);
+  const std::string lp = l.lidar_path(id);
+  f.depth = detail::load_npz_depth(lp, op);
+  if (f.depth.size(1) != f.gated.size(1) || f.depth.size(2) != f.gated.size(2))
+    fail(op, lp, " is ", f.depth.shape(), " but the gated frame ", paths[0], " is ", cs[0].shape());
+  return f;
+}
+
+}  // namespace gatedrccb::data
