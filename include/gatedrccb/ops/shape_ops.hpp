@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "kernels.hpp"
+#include "reduce_kernels.hpp"
 
 namespace gatedrccb {
 
@@ -190,9 +191,22 @@ Tensor<T> expand(const Tensor<T>& x, const Shape& shape) {
     out_shape[size_t(i)] = s;
   }
   Tensor<T> out = Tensor<T>::make_view(x, out_shape, strides, x.offset());
+  // The gradient is summed over the new leading dims and the grown ones.
+  std::vector<bool> grown(static_cast<size_t>(nn), false);
+  bool any = false;
+  for (int64_t i = 0; i < nn; ++i) {
+    const int64_t j = i - (nn - nd);
+    grown[size_t(i)] = j < 0 || sh[size_t(j)] != out_shape[size_t(i)];
+    any = any || grown[size_t(i)];
+  }
   Shape in = sh;
-  return detail::record_view(out, x, "expand", [in](const Tensor<T>& g) {
-    return detail::sum_to_shape(g, in).detached_contiguous();
+  return detail::record_view(out, x, "expand", [in, grown, any](const Tensor<T>& g) {
+    if (!any) return g.detached_contiguous();
+    using A = detail::acc_t<T>;
+    Tensor<T> r = detail::reduce_dims_fast(
+        g, grown, A(0), [](A a, T v) { return a + A(v); }, [](A a, A b) { return a + b; },
+        [](A a, int64_t) { return T(a); });
+    return Tensor<T>::make_view(r, in, contiguous_strides(in), 0);
   });
 }
 
