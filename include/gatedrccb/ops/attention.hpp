@@ -29,6 +29,19 @@
 
 namespace gatedrccb {
 
+namespace detail {
+// A 64-byte-aligned scratch buffer (Tensor storage) with the std::vector-like access the kernels use.
+template <class T>
+struct Scratch {
+  Tensor<T> t;
+  T* p;
+  explicit Scratch(int64_t n) : t(Tensor<T>::empty({n})), p(t.data()) {}
+  T* data() { return p; }
+  T& operator[](size_t i) { return p[i]; }
+};
+
+}  // namespace detail
+
 // ---- scaled dot-product attention -----------------------------------------------------------------------------
 
 template <class T>
@@ -93,7 +106,7 @@ Tensor<T> scaled_dot_product_attention(const Tensor<T>& q, const Tensor<T>& k, c
       T* pdk = need[1] ? dk.data() : nullptr;
       T* pdv = need[2] ? dv.data() : nullptr;
       parallel_for(0, batch, grain, [&](int64_t b0, int64_t b1) {
-        std::vector<T> dS(size_t(L * S));
+        detail::Scratch<T> dS(L * S);
         for (int64_t b = b0; b < b1; ++b) {
           const T* pb = pp + b * L * S;
           const T* gb = pg + b * L * Ev;
@@ -175,7 +188,9 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
     const T *rq = qc.data(), *rk = kc.data(), *rv = vc.data();
     T* po = out.data();
     parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
-      std::vector<T> fq(static_cast<size_t>(L * D)), fk(static_cast<size_t>(S * D)), fv(static_cast<size_t>(S * Dv));
+      // Scratch from Tensor storage: 64-byte aligned, so Eigen's vectorised φ peels the same elements whatever
+      // the block and thread (an element's φ must not depend on where its scratch happened to be allocated).
+      detail::Scratch<T> fq(L * D), fk(S * D), fv(S * Dv);
       std::vector<A> acc(static_cast<size_t>(D));
       for (int64_t b = b0; b < b1; ++b) {
         const int64_t n = b / H, h = b % H;
@@ -213,10 +228,8 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
       Tensor<T> dv = need[2] ? Tensor<T>::empty({N, S, H, Dv}) : Tensor<T>();
       const T *rq = qs.data(), *rk = ks_in.data(), *rv = vs_in.data(), *pg = g.data();
       parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
-        std::vector<T> fq(static_cast<size_t>(L * D)), fk(static_cast<size_t>(S * D)), fv(static_cast<size_t>(S * Dv));
-        std::vector<T> num(static_cast<size_t>(L * Dv)), dnum(static_cast<size_t>(L * Dv)),
-            dden(static_cast<size_t>(L)), dkv(static_cast<size_t>(D * Dv)), dks(static_cast<size_t>(D)),
-            tmp(static_cast<size_t>(std::max(L, S) * D));
+        detail::Scratch<T> fq(L * D), fk(S * D), fv(S * Dv), num(L * Dv), dnum(L * Dv), dden(L), dkv(D * Dv), dks(D),
+            tmp(std::max(L, S) * D);
         for (int64_t b = b0; b < b1; ++b) {
           const int64_t n = b / H, h = b % H;
           const T* gb = pg + n * L * HDv + h * Dv;
