@@ -234,3 +234,41 @@ TEST_CASE("conv2d: bad arguments throw with the op name and shapes") {
   CHECK_GR_ERROR(gatedrccb::conv2d(TF::zeros({1, 3, 2, 2}), TF::zeros({8, 3, 3, 3})), "conv2d:", "[1,3,2,2]",
                  "smaller than the dilated kernel");
 }
+
+TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the definition") {
+  // Where the AVX-512 kernels are compiled in, float conv2d runs them; the knob switches back to the Eigen path.
+  // Shapes with ragged row panels (C_out not a multiple of 8), ragged column panels, several K chunks (K > 256).
+  std::vector<ConvCase> cs = cases();
+  cs.push_back({"K > 256, ragged", {2, 30, 9, 37}, {13, 30, 3, 3}, true, {1, 1, 1, 1}});
+  cs.push_back({"K > 256, groups 2", {1, 64, 7, 40}, {18, 32, 3, 3}, true, {1, 1, 1, 2}});
+  cs.push_back({"pointwise wide", {1, 40, 5, 70}, {20, 40, 1, 1}, true, {}});
+  uint64_t seed = 500;
+  for (const auto& c : cs) {
+    CAPTURE(c.name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
+    TD ref = naive_conv(xd, wd, bd, c.o);
+    auto tof = [](const TD& t) {
+      if (!t.defined()) return TF();
+      auto v = t.to_vector();
+      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
+    };
+    std::vector<std::vector<float>> res[2];
+    for (int simd = 0; simd < 2; ++simd) {
+      gatedrccb::detail::conv_avx512_enabled() = simd == 1;
+      TF x = tof(xd).requires_grad_(), w = tof(wd).requires_grad_();
+      TF b = c.bias ? tof(bd).requires_grad_() : TF();
+      TF y = gatedrccb::conv2d(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
+      y.backward(tof(gradcheck::uniform(y.shape(), 77)));
+      res[simd] = {y.to_vector(), x.grad().to_vector(), w.grad().to_vector()};
+    }
+    gatedrccb::detail::conv_avx512_enabled() = true;
+    auto rv = ref.to_vector();
+    for (int simd = 0; simd < 2; ++simd)
+      for (size_t i = 0; i < rv.size(); ++i) REQUIRE(res[simd][0][i] == doctest::Approx(rv[i]).epsilon(1e-5));
+    for (size_t k = 1; k < 3; ++k) {
+      REQUIRE(res[0][k].size() == res[1][k].size());
+      for (size_t i = 0; i < res[0][k].size(); ++i) REQUIRE(res[1][k][i] == doctest::Approx(res[0][k][i]).epsilon(1e-4));
+    }
+  }
+}

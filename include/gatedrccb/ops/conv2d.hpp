@@ -13,10 +13,20 @@
 // order; bias and depthwise weight gradients are computed per channel by one block each.
 // detail::conv2d_impl(..., ConvPath::General) forces the general path (the tests' oracle for the fast paths).
 #include <algorithm>
+#include <cstdint>
+#include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "gemm.hpp"
 #include "unfold.hpp"
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#define GATEDRCCB_CONV_AVX512 1
+#else
+#define GATEDRCCB_CONV_AVX512 0
+#endif
 
 namespace gatedrccb {
 
@@ -76,13 +86,16 @@ ConvSpec conv_spec(const Tensor<T>& input, const Tensor<T>& weight, const Tensor
   return s;
 }
 
-// A per-thread scratch buffer (slot: independent buffers for nested uses), grown on demand and kept for reuse.
+// A per-thread scratch buffer (slot: independent buffers for nested uses), grown on demand and kept for reuse
+// (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the shared VM). 64-byte aligned.
 template <class T>
 T* conv_scratch(size_t n, int slot) {
-  thread_local std::vector<T> bufs[2];
+  thread_local std::vector<T> bufs[3];
   auto& b = bufs[slot];
-  if (b.size() < n) b.resize(n);
-  return b.data();
+  const size_t pad = 64 / sizeof(T);
+  if (b.size() < n + pad) b.resize(n + pad);
+  const uintptr_t p = reinterpret_cast<uintptr_t>(b.data());
+  return reinterpret_cast<T*>((p + 63) / 64 * 64);
 }
 
 // ---- general / pointwise forward -----------------------------------------------------------------------------
@@ -118,6 +131,228 @@ void conv_forward_gemm(const ConvSpec& s, const T* x, const T* w, const T* bias,
     }
   });
 }
+
+#if GATEDRCCB_CONV_AVX512
+// ---- fp32 forward with an AVX-512 register-blocked kernel -----------------------------------------------------
+// The GEMM Y_g (Coutg × t) = W_g (Coutg × K) · col (K × t) of conv_forward_gemm, with both operands packed the way
+// the kernel reads them: W_g in panels of 8 rows ([K][8]), and the im2col tile written straight into panels of 48
+// columns ([K][48]) by im2col_tile (so there is no separate packing pass). The kernel keeps an 8×48 block of Y in
+// 24 zmm accumulators; K is walked in chunks of kKC so that a B sub-panel (kKC×48) stays in L1 while all row panels
+// pass over it. Each output is summed over k in order, chunk after chunk: a fixed order for any thread count.
+#ifndef GATEDRCCB_CONV_KC
+#define GATEDRCCB_CONV_KC 256
+#endif
+constexpr int64_t kConvMR = 8, kConvNR = 48, kConvKC = GATEDRCCB_CONV_KC;
+
+inline void conv_kernel_8x48(int64_t kc, const float* a, const float* b, float* c, int64_t ldc, int64_t rows,
+                             const __mmask16* m, bool accumulate) {
+  __m512 acc[8][3];
+#pragma GCC unroll 8
+  for (int r = 0; r < 8; ++r) acc[r][0] = acc[r][1] = acc[r][2] = _mm512_setzero_ps();
+  for (int64_t k = 0; k < kc; ++k) {
+    const __m512 b0 = _mm512_load_ps(b + k * kConvNR), b1 = _mm512_load_ps(b + k * kConvNR + 16),
+                 b2 = _mm512_load_ps(b + k * kConvNR + 32);
+#pragma GCC unroll 8
+    for (int r = 0; r < 8; ++r) {
+      const __m512 av = _mm512_set1_ps(a[k * kConvMR + r]);
+      acc[r][0] = _mm512_fmadd_ps(av, b0, acc[r][0]);
+      acc[r][1] = _mm512_fmadd_ps(av, b1, acc[r][1]);
+      acc[r][2] = _mm512_fmadd_ps(av, b2, acc[r][2]);
+    }
+  }
+  for (int r = 0; r < 8; ++r) {
+    if (r >= rows) break;
+    float* cr = c + r * ldc;
+    for (int v = 0; v < 3; ++v) {
+      __m512 x = acc[r][v];
+      if (accumulate) x = _mm512_add_ps(_mm512_maskz_loadu_ps(m[v], cr + 16 * v), x);
+      _mm512_mask_storeu_ps(cr + 16 * v, m[v], x);
+    }
+  }
+}
+
+inline __mmask16 lane_mask(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1); }
+
+// C (M × N, ld ldc) (+)= A · B over an inner size D, A packed as ceil(M/8) panels [D][8], B as ceil(N/48) panels
+// [D][48] (64-byte aligned). accumulate: add to C's contents instead of overwriting them.
+inline void gemm_packed_avx512(int64_t M, int64_t N, int64_t D, const float* ap, const float* bp, float* c,
+                               int64_t ldc, bool accumulate) {
+  const int64_t mp = (M + kConvMR - 1) / kConvMR, np = (N + kConvNR - 1) / kConvNR;
+  for (int64_t d0 = 0; d0 < D; d0 += kConvKC) {
+    const int64_t dc = std::min(kConvKC, D - d0);
+    for (int64_t p = 0; p < np; ++p) {
+      const int64_t cols = std::min(kConvNR, N - p * kConvNR);
+      const __mmask16 m[3] = {lane_mask(cols), lane_mask(cols - 16), lane_mask(cols - 32)};
+      for (int64_t q = 0; q < mp; ++q)
+        conv_kernel_8x48(dc, ap + (q * D + d0) * kConvMR, bp + (p * D + d0) * kConvNR,
+                         c + q * kConvMR * ldc + p * kConvNR, ldc, std::min(kConvMR, M - q * kConvMR), m,
+                         accumulate || d0 > 0);
+    }
+  }
+}
+
+// Packs rows [0, M) of a row-major M × D matrix (ld) into 8-row panels [D][8] (rows past M are zero).
+inline void pack_rows8(const float* a, int64_t lda, int64_t M, int64_t D, float* ap) {
+  const int64_t mp = (M + kConvMR - 1) / kConvMR;
+  for (int64_t q = 0; q < mp; ++q) {
+    float* dst = ap + q * D * kConvMR;
+    for (int64_t r = 0; r < kConvMR; ++r) {
+      const int64_t row = q * kConvMR + r;
+      if (row < M) {
+        const float* src = a + row * lda;
+        for (int64_t d = 0; d < D; ++d) dst[d * kConvMR + r] = src[d];
+      } else {
+        for (int64_t d = 0; d < D; ++d) dst[d * kConvMR + r] = 0.f;
+      }
+    }
+  }
+}
+
+// Packs the transpose of a row-major D × M matrix (ld), i.e. rows of Aᵀ, into 8-row panels [D][8].
+inline void pack_cols8(const float* a, int64_t lda, int64_t M, int64_t D, float* ap) {
+  const int64_t mp = (M + kConvMR - 1) / kConvMR;
+  for (int64_t q = 0; q < mp; ++q) {
+    float* dst = ap + q * D * kConvMR;
+    const int64_t r1 = std::min(kConvMR, M - q * kConvMR);
+    for (int64_t d = 0; d < D; ++d) {
+      const float* src = a + d * lda + q * kConvMR;
+      int64_t r = 0;
+      for (; r < r1; ++r) dst[d * kConvMR + r] = src[r];
+      for (; r < kConvMR; ++r) dst[d * kConvMR + r] = 0.f;
+    }
+  }
+}
+
+// Packs a row-major D × N matrix (ld) into 48-column panels [D][48] (columns past N are zero).
+inline void pack_colsNR(const float* b, int64_t ldb, int64_t D, int64_t N, float* bp) {
+  const int64_t np = (N + kConvNR - 1) / kConvNR;
+  for (int64_t p = 0; p < np; ++p) {
+    float* dst = bp + p * D * kConvNR;
+    const int64_t n0 = p * kConvNR, nn = std::min(kConvNR, N - n0);
+    for (int64_t d = 0; d < D; ++d) {
+      std::memcpy(dst + d * kConvNR, b + d * ldb + n0, size_t(nn) * sizeof(float));
+      if (nn < kConvNR) std::fill(dst + d * kConvNR + nn, dst + (d + 1) * kConvNR, 0.f);
+    }
+  }
+}
+
+// Packs the transpose of a row-major N × D matrix (ld) into 48-column panels [D][48]: panel p holds rows
+// p·48 .. of the stored matrix as its columns.
+inline void pack_rowsNR(const float* b, int64_t ldb, int64_t N, int64_t D, float* bp) {
+  const int64_t np = (N + kConvNR - 1) / kConvNR;
+  for (int64_t p = 0; p < np; ++p) {
+    float* dst = bp + p * D * kConvNR;
+    const int64_t n0 = p * kConvNR, nn = std::min(kConvNR, N - n0);
+    for (int64_t j = 0; j < nn; ++j) {
+      const float* src = b + (n0 + j) * ldb;
+      for (int64_t d = 0; d < D; ++d) dst[d * kConvNR + j] = src[d];
+    }
+    for (int64_t j = nn; j < kConvNR; ++j)
+      for (int64_t d = 0; d < D; ++d) dst[d * kConvNR + j] = 0.f;
+  }
+}
+
+inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias, float* y) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
+  const int64_t mp = (s.Coutg + kConvMR - 1) / kConvMR;
+  float* ap = conv_scratch<float>(size_t(G * mp * K * kConvMR), 2);
+  for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
+  parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
+      const int64_t l0 = ti * s.tile_cols(), l1 = std::min(L, l0 + s.tile_cols()), t = l1 - l0;
+      const int64_t np = (t + kConvNR - 1) / kConvNR;
+      const float* xin = x + (n * s.C + grp * s.Cg) * HW;
+      // The im2col tile written straight into 48-column panels.
+      float* bp = conv_scratch<float>(size_t(np * K * kConvNR), 0);
+      for (int64_t p = 0; p < np; ++p) {
+        const int64_t c0 = l0 + p * kConvNR, c1 = std::min(l1, c0 + kConvNR);
+        float* panel = bp + p * K * kConvNR;
+        im2col_tile(xin, s.Cg, g, c0, c1, panel, kConvNR);
+        if (c1 - c0 < kConvNR)
+          for (int64_t k = 0; k < K; ++k) std::fill(panel + k * kConvNR + (c1 - c0), panel + (k + 1) * kConvNR, 0.f);
+      }
+      float* out = y + (n * s.Cout + grp * s.Coutg) * L + l0;
+      gemm_packed_avx512(s.Coutg, t, K, ap + grp * mp * K * kConvMR, bp, out, L, false);
+      if (bias)
+        for (int64_t r = 0; r < s.Coutg; ++r) {
+          const float bv = bias[grp * s.Coutg + r];
+          float* o = out + r * L;
+          for (int64_t l = 0; l < t; ++l) o[l] += bv;
+        }
+    }
+  });
+}
+
+// Input gradient, general path (see conv_backward_input_gemm): per (image, group, channel chunk) block,
+// dcol = W_g[:, chunk]ᵀ · gY_g[:, tile] for each tile in order, scattered by col2im.
+inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, taps = g.taps();
+  const int64_t cc = std::min<int64_t>(s.Cg, std::max<int64_t>(1, (64 + taps - 1) / taps));
+  const int64_t chunks = (s.Cg + cc - 1) / cc;
+  parallel_for(0, s.N * G * chunks, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t n = blk / (G * chunks), grp = (blk / chunks) % G, ch = blk % chunks;
+      const int64_t c0 = ch * cc, nc = std::min(s.Cg, c0 + cc) - c0, M = nc * taps;
+      float* planes = gx + (n * s.C + grp * s.Cg + c0) * HW;
+      std::fill_n(planes, nc * HW, 0.f);
+      float* ap = conv_scratch<float>(size_t((M + kConvMR) * s.Coutg), 2);
+      pack_cols8(w + grp * s.Coutg * s.K + c0 * taps, s.K, M, s.Coutg, ap);
+      float* dcol = conv_scratch<float>(size_t(M * s.tile_cols()), 1);
+      float* bp = conv_scratch<float>(size_t((s.tile_cols() + kConvNR) * s.Coutg), 0);
+      for (int64_t ti = 0; ti < s.tiles; ++ti) {
+        const int64_t oh0 = ti * s.rows_per_tile, oh1 = std::min(g.Ho, oh0 + s.rows_per_tile);
+        const int64_t l0 = oh0 * g.Wo, t = (oh1 - oh0) * g.Wo;
+        pack_colsNR(gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, s.Coutg, t, bp);
+        gemm_packed_avx512(M, t, s.Coutg, ap, bp, dcol, t, false);
+        for (int64_t c = 0; c < nc; ++c) col2im_rows(dcol + c * taps * t, t, g, oh0, oh1, planes + c * HW);
+      }
+    }
+  });
+}
+
+// Weight gradient (see conv_backward_weight_gemm): per block of (image, tile) items, partial gW_g (Coutg × K) +=
+// gY_g[:, tile] · col_g[:, tile]ᵀ; partials summed in block order.
+inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
+  const int64_t items = s.N * nt;
+  const int64_t nblk = std::min<int64_t>(items, 8);
+  const int64_t per = (items + nblk - 1) / nblk;
+  const int64_t wsize = s.Cout * K;
+  thread_local std::vector<float> partial_buf;
+  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
+  float* partial = partial_buf.data();
+  parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      float* acc = partial + blk * wsize;
+      const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
+      for (int64_t it = it0; it < it1; ++it) {
+        const int64_t n = it / nt, ti = it % nt;
+        const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
+        float* col = conv_scratch<float>(size_t(s.C * g.taps() * t), 1);
+        im2col_tile(x + n * s.C * HW, s.C, g, l0, l0 + t, col, t);
+        float* ap = conv_scratch<float>(size_t((s.Coutg + kConvMR) * t), 2);
+        float* bp = conv_scratch<float>(size_t((K + kConvNR) * t), 0);
+        for (int64_t grp = 0; grp < G; ++grp) {
+          pack_rows8(gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, s.Coutg, t, ap);
+          pack_rowsNR(col + grp * K * t, t, K, t, bp);
+          gemm_packed_avx512(s.Coutg, K, t, ap, bp, acc + grp * s.Coutg * K, K, it != it0);
+        }
+      }
+    }
+  });
+  parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
+    for (int64_t i = a; i < b; ++i) {
+      float v = partial[i];
+      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[blk * wsize + i];
+      gw[i] = v;
+    }
+  });
+}
+#endif
 
 // ---- depthwise (Cg == 1): direct kernels ---------------------------------------------------------------------
 
@@ -343,6 +578,50 @@ void conv_backward_bias(const ConvSpec& s, const T* gy, T* gb) {
   });
 }
 
+// The AVX-512 kernel for fp32 where it is compiled in (false: use the portable path). A knob turns it off so that
+// tests and benchmarks can compare it with the Eigen path.
+inline bool& conv_avx512_enabled() {
+  static bool on = true;
+  return on;
+}
+template <class T>
+bool use_avx512_forward(const ConvSpec& s, const T* x, const T* w, const T* bias, T* y) {
+#if GATEDRCCB_CONV_AVX512
+  if constexpr (std::is_same_v<T, float>) {
+    if (!conv_avx512_enabled()) return false;
+    conv_forward_avx512(s, x, w, bias, y);
+    return true;
+  }
+#endif
+  (void)s, (void)x, (void)w, (void)bias, (void)y;
+  return false;
+}
+
+template <class T>
+bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx) {
+#if GATEDRCCB_CONV_AVX512
+  if constexpr (std::is_same_v<T, float>) {
+    if (!conv_avx512_enabled()) return false;
+    conv_backward_input_avx512(s, gy, w, gx);
+    return true;
+  }
+#endif
+  (void)s, (void)gy, (void)w, (void)gx;
+  return false;
+}
+template <class T>
+bool use_avx512_backward_weight(const ConvSpec& s, const T* gy, const T* x, T* gw) {
+#if GATEDRCCB_CONV_AVX512
+  if constexpr (std::is_same_v<T, float>) {
+    if (!conv_avx512_enabled()) return false;
+    conv_backward_weight_avx512(s, gy, x, gw);
+    return true;
+  }
+#endif
+  (void)s, (void)gy, (void)x, (void)gw;
+  return false;
+}
+
 template <class T>
 Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias, Int2 stride,
                       Int2 padding, Int2 dilation, int64_t groups, ConvPath path) {
@@ -354,7 +633,7 @@ Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Ten
   if (y.numel() > 0) {
     if (s.depthwise)
       conv_forward_depthwise(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
-    else
+    else if (!use_avx512_forward<T>(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data()))
       conv_forward_gemm(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
   }
   if (autograd::should_record<T>({&input, &weight, &bias})) {
@@ -371,13 +650,15 @@ Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Ten
         gx = Tensor<T>::empty({s.N, s.C, s.g.H, s.g.W});
         if (gx.numel() > 0 && s.g.L() == 0) std::fill_n(gx.data(), gx.numel(), T(0));
         else if (s.depthwise) conv_backward_input_depthwise(s, gy, ws.data(), gx.data());
-        else conv_backward_input_gemm(s, gy, ws.data(), gx.data());
+        else if (!use_avx512_backward_input<T>(s, gy, ws.data(), gx.data()))
+          conv_backward_input_gemm(s, gy, ws.data(), gx.data());
       }
       if (need[1]) {
         gw = Tensor<T>::empty({s.Cout, s.Cg, s.g.kh, s.g.kw});
         if (s.N == 0) std::fill_n(gw.data(), gw.numel(), T(0));
         else if (s.depthwise) conv_backward_weight_depthwise(s, gy, xs.data(), gw.data());
-        else conv_backward_weight_gemm(s, gy, xs.data(), gw.data());
+        else if (!use_avx512_backward_weight<T>(s, gy, xs.data(), gw.data()))
+          conv_backward_weight_gemm(s, gy, xs.data(), gw.data());
       }
       if (has_bias && need[2]) {
         gb = Tensor<T>::empty({s.Cout});
