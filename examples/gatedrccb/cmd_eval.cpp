@@ -5,11 +5,15 @@
 // ground truth of a dataset in this project's layout (data/own_layout.hpp), the Gated2Depth layout or the Gated
 // Stereo layout (data/gated2depth.hpp, data/gated_stereo.hpp; --layout, default: detected). Prints the Markdown
 // tables shaped like the paper's Tables 1 and 2, writes them to --markdown, and the JSON report to --out.
+#include <sys/stat.h>
+
 #include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include <gatedrccb/data/gated2depth.hpp>
+#include <gatedrccb/data/gated_stereo.hpp>
 #include <gatedrccb/data/own_layout.hpp>
 #include <gatedrccb/eval/depth_files.hpp>
 #include <gatedrccb/eval/report_json.hpp>
@@ -27,34 +31,53 @@ struct EvalOptions {
   bool g2d = false, no_frames = false;
 };
 
-// Own layout: splits/<name>.txt, or <name>_day.txt and <name>_night.txt together when <name> has no daytime.
+// The split files a name stands for: <name>.txt itself, else <name>_day.txt and <name>_night.txt.
+std::vector<std::string> split_names(const std::string& splits_dir, const std::string& name) {
+  if (ev::file_exists(splits_dir + "/" + name + ".txt")) return {name};
+  std::vector<std::string> out;
+  for (const char* t : {"_day", "_night"})
+    if (ev::file_exists(splits_dir + "/" + name + t + ".txt")) out.push_back(name + t);
+  if (out.empty())
+    gr::fail("eval", splits_dir, ": no split '", name, "' (", name, ".txt or ", name, "_{day,night}.txt)");
+  return out;
+}
+
+// Own layout: the sparse and accumulated LiDAR .npy maps of each frame of the split.
 std::vector<ev::EvalItem> own_items(const std::string& root, const std::string& split) {
-  std::vector<gr::data::SplitEntry> entries;
-  if (ev::file_exists(root + "/splits/" + split + ".txt")) {
-    entries = gr::data::read_split(root, split);
-  } else {
-    for (const char* t : {"_day", "_night"})
-      if (ev::file_exists(root + "/splits/" + split + t + ".txt")) {
-        auto e = gr::data::read_split(root, split + t);
-        entries.insert(entries.end(), e.begin(), e.end());
-      }
-    if (entries.empty() && !ev::file_exists(root + "/splits/" + split + "_day.txt") &&
-        !ev::file_exists(root + "/splits/" + split + "_night.txt"))
-      gr::fail("eval", root, "/splits: no split '", split, "' (", split, ".txt or ", split, "_{day,night}.txt)");
-  }
   std::vector<ev::EvalItem> items;
-  for (const auto& e : entries) {
-    ev::EvalItem it{e.id, e.night, ev::find_depth_file(root + "/" + gr::data::OwnLayout::sparse_dir, e.id), ""};
-    const std::string dd = root + "/" + gr::data::OwnLayout::dense_dir;
-    it.dense_path = ev::find_depth_file(dd, e.id);
-    items.push_back(it);
-  }
+  for (const auto& name : split_names(root + "/splits", split))
+    for (const auto& e : gr::data::read_split(root, name))
+      items.push_back({e.id, e.night, ev::find_depth_file(root + "/" + gr::data::OwnLayout::sparse_dir, e.id),
+                       ev::find_depth_file(root + "/" + gr::data::OwnLayout::dense_dir, e.id)});
+  return items;
+}
+
+// Gated2Depth: ids of splits/{real,syn}_*.txt, LiDAR (real) or dense simulated depth (syn) as the sparse ground
+// truth; there is no accumulated LiDAR.
+std::vector<ev::EvalItem> gated2depth_items(const std::string& root, const std::string& split) {
+  gr::data::Gated2DepthLayout l{root, split.rfind("syn", 0) != 0};
+  std::vector<ev::EvalItem> items;
+  for (const auto& name : split_names(root + "/splits", split))
+    for (const auto& e : gr::data::read_gated2depth_split(l, name)) items.push_back({e.id, e.night, l.lidar_path(e.id), ""});
+  return items;
+}
+
+// Gated Stereo: "<rec>,<idx>" entries; predictions are named <rec>_<idx>; VLS-128 LiDAR as the sparse ground truth.
+std::vector<ev::EvalItem> gated_stereo_items(const std::string& root, const std::string& split) {
+  gr::data::GatedStereoLayout l{root};
+  std::vector<ev::EvalItem> items;
+  for (const auto& name : split_names(root + "/splits", split))
+    for (const auto& e : gr::data::read_gated_stereo_split(l, name))
+      items.push_back({e.id(), e.night, gr::data::gated_stereo_lidar_path(l, e), ""});
   return items;
 }
 
 std::string detect_layout(const std::string& root) {
+  struct stat st;
+  auto is_dir = [&](const std::string& p) { return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode); };
   if (ev::file_exists(root + "/splits/all.txt") || ev::file_exists(root + "/calib.json")) return "own";
-  return "own";
+  if (is_dir(root + "/data/real") || is_dir(root + "/data/sim")) return "gated2depth";
+  return "gatedstereo";
 }
 
 int run_eval(const EvalOptions& o) {
@@ -62,8 +85,12 @@ int run_eval(const EvalOptions& o) {
   std::vector<ev::EvalItem> items;
   if (layout == "own")
     items = own_items(o.dataset, o.split);
+  else if (layout == "gated2depth")
+    items = gated2depth_items(o.dataset, o.split);
+  else if (layout == "gatedstereo")
+    items = gated_stereo_items(o.dataset, o.split);
   else
-    gr::fail("eval", "unknown --layout '", layout, "' (own)");
+    gr::fail("eval", "unknown --layout '", layout, "' (own, gated2depth, gatedstereo)");
   if (items.empty()) gr::fail("eval", "split '", o.split, "' of ", o.dataset, " lists no frames");
 
   ev::Report rep(ev::paper_specs(o.g2d));
