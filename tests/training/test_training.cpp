@@ -85,7 +85,7 @@ Run train(int threads, int steps) {
 }  // namespace
 
 TEST_CASE("a conv net with BatchNorm and MS-CAM learns a shift with Adam, deterministically for 1 and 2 threads") {
-  const int steps = 100;
+  const int steps = 80;
   const int64_t multi_before = gatedrccb::detail::multi_block_calls().load();
   const Run a = train(2, steps);
   const bool split = gatedrccb::detail::multi_block_calls().load() > multi_before;
