@@ -5,8 +5,13 @@
 //
 //   bench_correlation                 the full grid: C {64,128,256} × {48×64, 96×128, 192×256} × groups {1,4,8}
 //                                     × windows {1×9, 3×3} × {Sample + offsets, Sample, WarpThenShift}
-//                                     × {fwd, bwd, fwd+bwd} × threads {1, 2}  (about 15 min; use --no-ref to halve)
-//   bench_correlation --quick         the target shapes only (C=256, 96×128, 4 groups) and convex upsampling
+//                                     × {fwd, bwd, fwd+bwd} × threads {1, 2}; the composed reference is timed
+//                                     for fwd and fwd+bwd (--no-ref skips it; it is most of the run time)
+//   bench_correlation --quick         the target shapes only (C=256, 96×128, 4 groups), every pass with its
+//                                     reference ratio, and convex upsampling
+// Columns: median wall time, GFLOP/s and GB/s from the analytic counts in cost(), the share of the roofline
+// bound, the median process CPU time (all threads; for "bwd" it includes the untimed forward) as a figure that a
+// loaded machine distorts less, and the composed reference's median over ours.
 //   --filter TEXT                     only cases whose name contains TEXT (e.g. "C256 96x128 g4 1x9 sample+off")
 //   --threads 1,2   --no-ref   --layout (also time an NCHW variant of the forward)   --json PATH (default
 //   bench_correlation.json)   --budget SECONDS (per measurement, default 0.5)
@@ -14,6 +19,8 @@
 // bench/torch_correlation.py reads back from the JSON to time the same case with PyTorch.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -68,22 +75,33 @@ Cost cost(const Case& c) {
   return r;
 }
 
+double cpu_now_ms() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) * 1e3 + double(t.tv_nsec) * 1e-6;
+}
+
 struct Timer {
   double budget_s;
   int reps;
+  mutable double cpu_ms = 0;  // median process CPU time per call (all threads), for a loaded machine
   // Median of f() (fwd or fwd+bwd), or of the part timed by f's own stopwatch when it returns >= 0 ms.
   bench::Timing run(const std::function<double()>& f) const {
     for (int i = 0; i < 1; ++i) f();
-    std::vector<double> ms;
+    std::vector<double> ms, cpu;
     const auto start = clk::now();
     while (int(ms.size()) < reps) {
       const auto t0 = clk::now();
+      const double c0 = cpu_now_ms();
       double part = f();
+      cpu.push_back(cpu_now_ms() - c0);
       const double whole = std::chrono::duration<double, std::milli>(clk::now() - t0).count();
       ms.push_back(part >= 0 ? part : whole);
       if (ms.size() >= 3 && std::chrono::duration<double>(clk::now() - start).count() > budget_s) break;
     }
     std::sort(ms.begin(), ms.end());
+    std::sort(cpu.begin(), cpu.end());
+    cpu_ms = cpu[cpu.size() / 2];
     return {ms[ms.size() / 2], ms.front(), int(ms.size())};
   }
 };
@@ -92,7 +110,7 @@ struct Out {
   std::string name, pass, shape;
   int threads;
   bench::Timing t;
-  double gflops, gbs, bound_ms, ref_ms;
+  double gflops, gbs, bound_ms, ref_ms, cpu_ms = 0;
 };
 
 std::vector<Out> results;
@@ -103,6 +121,7 @@ void emit(const Out& o) {
   results.push_back(o);
   std::printf("%-34s %-7s %d thr  %9.3f ms  %7.1f GFLOP/s  %6.2f GB/s  %5.1f%% of bound", o.name.c_str(),
               o.pass.c_str(), o.threads, o.t.median_ms, o.gflops, o.gbs, 100 * o.bound_ms / o.t.median_ms);
+  std::printf("  cpu %8.3f ms", o.cpu_ms);
   if (o.ref_ms > 0) std::printf("  x%.1f vs composed", o.ref_ms / o.t.median_ms);
   std::printf("\n");
   std::fflush(stdout);
@@ -116,7 +135,7 @@ void write_json(const std::string& path) {
     f << "  {\"name\": \"" << o.name << "\", \"pass\": \"" << o.pass << "\", \"shape\": \"" << o.shape
       << "\", \"threads\": " << o.threads << ", \"median_ms\": " << o.t.median_ms << ", \"min_ms\": " << o.t.min_ms
       << ", \"reps\": " << o.t.reps << ", \"gflops\": " << o.gflops << ", \"gbytes_per_s\": " << o.gbs
-      << ", \"bound_ms\": " << o.bound_ms << ", \"ref_ms\": " << o.ref_ms
+      << ", \"bound_ms\": " << o.bound_ms << ", \"ref_ms\": " << o.ref_ms << ", \"cpu_ms\": " << o.cpu_ms
       << ", \"ratio\": " << (o.ref_ms > 0 ? o.ref_ms / o.t.median_ms : 0) << "}"
       << (i + 1 < results.size() ? ",\n" : "\n");
   }
@@ -131,9 +150,15 @@ Inputs make_inputs(const Case& c) {
   Inputs in;
   in.l = Tensor<float>::randn({1, c.C, c.H, c.W}, gen);
   in.r = Tensor<float>::randn({1, c.C, c.H, c.W}, gen);
-  // Stereo-like flow: mostly horizontal, a few pixels, some samples outside the image.
-  in.f = Tensor<float>::randn({1, 2, c.H, c.W}, gen) * 3.0f;
-  if (c.offsets) in.o = Tensor<float>::randn({1, 2 * c.win.rows * c.win.cols, c.H, c.W}, gen) * 0.5f;
+  // Stereo-like flow: smooth, horizontal -2..-10 px (the match is left of p, some samples fall outside the image),
+  // vertical within ±0.5 px; learned offsets small (σ = 0.3 px) and per pixel.
+  in.f = Tensor<float>::empty({1, 2, c.H, c.W});
+  for (int64_t y = 0; y < c.H; ++y)
+    for (int64_t x = 0; x < c.W; ++x) {
+      in.f.data()[y * c.W + x] = -6.0f + 4.0f * std::sin(0.05f * float(x) + 0.03f * float(y));
+      in.f.data()[(c.H + y) * c.W + x] = 0.5f * std::cos(0.04f * float(x));
+    }
+  if (c.offsets) in.o = Tensor<float>::randn({1, 2 * c.win.rows * c.win.cols, c.H, c.W}, gen) * 0.3f;
   return in;
 }
 
@@ -274,12 +299,13 @@ int main(int argc, char** argv) {
         Timer tm{budget, 15};
         bench::Timing t = tm.run([&] { return run_pass(in, c, pass, false); });
         double ref_ms = 0;
-        if (!no_ref) {
-          Timer tr{budget, 5};
+        // The full grid times the reference for fwd and fwd+bwd only (it dominates the run time).
+        if (!no_ref && (quick || pass != "bwd")) {
+          Timer tr{budget, 3};
           ref_ms = tr.run([&] { return run_pass(in, c, pass, true); }).median_ms;
         }
         const double bound = std::max(flop / (peak_gflops(nt) * 1e9), bytes / (kBandwidthGBs * 1e9)) * 1e3;
-        emit({nm, pass, shape, nt, t, flop / (t.median_ms * 1e6), bytes / (t.median_ms * 1e6), bound, ref_ms});
+        emit({nm, pass, shape, nt, t, flop / (t.median_ms * 1e6), bytes / (t.median_ms * 1e6), bound, ref_ms, tm.cpu_ms});
       }
       if (layout && c.mode == CorrelationMode::Sample) {
         Timer tm{budget, 15};
@@ -290,7 +316,7 @@ int main(int argc, char** argv) {
         });
         const double bound = std::max(k.fwd_flop / (peak_gflops(nt) * 1e9), k.fwd_bytes / (kBandwidthGBs * 1e9)) * 1e3;
         emit({nm, "fwd-nchw", shape, nt, t, k.fwd_flop / (t.median_ms * 1e6), k.fwd_bytes / (t.median_ms * 1e6), bound,
-              0});
+              0, tm.cpu_ms});
       }
     }
   }
@@ -330,7 +356,7 @@ int main(int argc, char** argv) {
         const double bytes = pass == "fwd" ? bytes_f : pass == "bwd" ? bytes_b : bytes_f + bytes_b;
         const double bound = std::max(flop / (peak_gflops(nt) * 1e9), bytes / (kBandwidthGBs * 1e9)) * 1e3;
         emit({cname, pass, "flow 1x2x96x128 mask 1x144x96x128 -> 1x2x384x512", nt, t, flop / (t.median_ms * 1e6),
-              bytes / (t.median_ms * 1e6), bound, ref_ms});
+              bytes / (t.median_ms * 1e6), bound, ref_ms, tm.cpu_ms});
       }
     }
   }

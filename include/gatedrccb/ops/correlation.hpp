@@ -9,15 +9,16 @@
 //   WarpThenShift: w = right warped by the flow (bilinear, zero outside), edge-replicated; q = clamp(p + shift_k)
 //                  on w (the 1/4-level "iterative" mode; offsets must be undefined; H_r×W_r = H×W).
 //
-// Memory layout (chosen by measurement, bench/bench_correlation.cpp; figures in bench/README.md): the kernels work
-// on channels-last (N×P×C) copies of left and right. In NCHW every bilinear tap of one pixel is C loads H·W
-// elements apart, and a pixel-vectorised NCHW kernel needs 4 gathers per (channel, candidate, 16 pixels), which
-// measured several times slower than the whole channels-last path. Channels-last makes each tap one contiguous
-// C-vector, so the lookup becomes four dot products per (pixel, candidate, group),
-//   out = (1/C_g) Σ_j w_j (Σ_{c∈g} L[p,c] R[tap_j, c]),
-// with the left vector hot in registers/L1 and consecutive pixels reusing the same right rows from L2. The two
-// transposes cost one extra pass over left and right each, which is less than the gather penalty they remove.
-// The same dot products give the flow/offset gradients (dw_j/dq · D_j), so the backward needs no second look-up.
+// Memory layout (chosen by measurement: bench_correlation --layout; figures in bench/README.md). The kernels work
+// on a channels-last (N×P×C) copy of right, and on left transposed one row at a time into a block-local buffer.
+// In NCHW every bilinear tap of one pixel is C loads H·W elements apart; the best NCHW variant (taps precomputed
+// per row and candidate, channel-outer loop over planes) measured 2.4× slower than this whole channels-last path
+// (C = 256, 96×128, 4 groups, 1×9 with offsets, 1 thread: 57 vs 24 ms CPU). Channels-last makes each tap one
+// contiguous C-vector, so the lookup is, per (pixel, candidate, group),
+//   out = (1/C_g) Σ_{c∈g} L[p,c] · (Σ_j w_j R[tap_j, c]),
+// with the left vector hot in L1 and consecutive pixels reusing the same right rows from L2. The transpose of
+// right costs one pass over it (~2.5 ms here at C = 256, 96×128), less than the strided gathers it removes.
+// The flow/offset gradients come from the same pass with the weight derivatives (dw_j/dq) in place of w_j.
 //
 // Determinism: every output and every left/flow/offset gradient is written by the one block that owns its pixel.
 // The right gradient is a scatter (many (pixel, candidate, tap) hit one right pixel); it is done as a gather:
@@ -62,9 +63,9 @@ void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
   });
 }
 // The dot-product kernels below use GCC/Clang vector extensions (one 512-bit vector of lanes, lowered to
-// whatever the target has): auto-vectorisation of the lane-array form measured ~10× slower (GCC 12 fully unrolls
-// the lane loop and its SLP pass then gives up on four accumulators). Vectors are only passed by reference
-// (no -Wpsabi ABI notes). Other compilers take the scalar lane-array path, same summation order.
+// whatever the target has): GCC 12 did not vectorise the plain lane-array form of dot4 (-fopt-info-vec), and the
+// explicit vectors make the kernel independent of that. Vectors are only passed by reference (no -Wpsabi ABI
+// notes). Other compilers take the scalar lane-array path, with the same summation order.
 #if defined(__GNUC__) || defined(__clang__)
 #define GATEDRCCB_CORR_VEC 1
 template <class T>
