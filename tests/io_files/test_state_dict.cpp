@@ -8,6 +8,8 @@
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/io/state_dict.hpp>
 #include <gatedrccb/nn/module.hpp>
+#include <gatedrccb/optim/adam.hpp>
+#include <gatedrccb/optim/sgd.hpp>
 
 #include "gradcheck.hpp"
 #include "io_test_util.hpp"
@@ -127,4 +129,57 @@ TEST_CASE("a file laid out as safetensors.torch.save_file writes it loads as is"
   CHECK(net->inner->weight.to_vector() == std::vector<float>{0, 1, 2, 3, 4, 5});
   CHECK(net->inner->running_mean.to_vector() == std::vector<float>{-1, 0, 1});
   CHECK(net->inner->num_batches_tracked.item() == 17);
+}
+
+TEST_CASE("optimizer state through a file: training resumes bit for bit") {
+  namespace optim = gatedrccb::optim;
+  auto make = [](uint64_t seed) {
+    gatedrccb::Generator g(seed);
+    std::vector<Tensor<float>> ps = {Tensor<float>::randn({3, 2}, g), Tensor<float>::randn({4}, g)};
+    for (auto& p : ps) p.requires_grad_();
+    return ps;
+  };
+  auto grads = [](std::vector<Tensor<float>>& ps, int s) {
+    for (auto& p : ps) {
+      auto v = p.to_vector();
+      for (size_t i = 0; i < v.size(); ++i) v[i] = 0.5f * v[i] + 0.1f * float(s) - 0.03f * float(i);
+      p.set_grad(Tensor<float>::from_vector(p.shape(), v));
+    }
+  };
+  auto a = make(5);
+  optim::Adam<float> oa(a, optim::AdamOptions(3e-3).betas({0.85, 0.995}).weight_decay(1e-4).amsgrad(true));
+  for (int s = 0; s < 3; ++s) {
+    grads(a, s);
+    oa.step();
+  }
+  io::save_optimizer_state(oa, tmp_path("adam.safetensors"));
+  auto b = make(6);
+  for (size_t k = 0; k < a.size(); ++k) std::copy(a[k].data(), a[k].data() + a[k].numel(), b[k].data());
+  optim::Adam<float> ob(b);
+  io::load_optimizer_state(ob, tmp_path("adam.safetensors"));
+  CHECK(ob.options().lr() == 3e-3);  // exact: 17 digits round-trip
+  CHECK(std::get<0>(ob.options().betas()) == 0.85);
+  CHECK(ob.step_count(1) == 3);
+  for (int s = 3; s < 6; ++s) {
+    grads(a, s);
+    grads(b, s);
+    oa.step();
+    ob.step();
+  }
+  for (size_t k = 0; k < a.size(); ++k) CHECK(a[k].to_vector() == b[k].to_vector());
+
+  optim::SGD<float> sgd(b, optim::SGDOptions(0.1));
+  CHECK_GR_ERROR(io::load_optimizer_state(sgd, tmp_path("adam.safetensors")), "load_optimizer_state:",
+                 "adam.safetensors", "state of a Adam optimizer, not SGD");
+  io::save_safetensors<float>(tmp_path("notopt.safetensors"), {{"x", Tensor<float>::ones({1})}});
+  CHECK_GR_ERROR(io::load_optimizer_state(ob, tmp_path("notopt.safetensors")), "load_optimizer_state:",
+                 "not an optimizer state");
+  io::save_safetensors<float>(tmp_path("badscalar.safetensors"), {},
+                              {{"format", "gatedrccb-optimizer"}, {"optimizer", "Adam"}, {"scalar.lr", "0.1x"}});
+  CHECK_GR_ERROR(io::load_optimizer_state(ob, tmp_path("badscalar.safetensors")), "load_optimizer_state:",
+                 "scalar 'lr' is not a finite number");
+  // A state whose tensors do not fit the parameters: the optimizer's own check, with the file named.
+  optim::Adam<float> other({b[1]});
+  CHECK_GR_ERROR(io::load_optimizer_state(other, tmp_path("adam.safetensors")), "load_optimizer_state:",
+                 "adam.safetensors", "Adam:");
 }

@@ -12,6 +12,15 @@
 // Returns the missing and unexpected keys (empty when strict).
 // save_state_dict(module, path): module.state_dict() as F32/F64 with metadata {"format": "pt"} (as
 // safetensors.torch writes), atomically.
+//
+// save_optimizer_state(optimizer, path) / load_optimizer_state(optimizer, path): an optimizer's state_dict() (see
+// optim/optimizer.hpp) as a safetensors file: its tensors under their names ("state.0.exp_avg", ...), its scalars
+// (hyper-parameters, step counts) in __metadata__ as "scalar.<name>" -> 17 significant digits ("%.17g", exact round trip),
+// plus {"format": "gatedrccb-optimizer", "optimizer": "Adam"}. Loading checks the format, the optimizer's kind,
+// every scalar's text and every tensor (through the optimizer's own load_state_dict) before changing anything.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <string>
 #include <type_traits>
@@ -19,6 +28,7 @@
 
 #include "../core/autograd.hpp"
 #include "../nn/module.hpp"
+#include "../optim/optimizer.hpp"
 #include "safetensors.hpp"
 
 namespace gatedrccb::io {
@@ -116,6 +126,50 @@ template <class M, class = std::enable_if_t<std::is_base_of_v<nn::Module<typenam
 void save_state_dict(const std::shared_ptr<M>& module, const std::string& path) {
   check(bool(module), "save_state_dict", "'", path, "': the module is null");
   save_state_dict<typename M::value_type>(*module, path);
+}
+
+template <class T>
+void save_optimizer_state(const optim::Optimizer<T>& optimizer, const std::string& path) {
+  const optim::OptimizerState<T> st = optimizer.state_dict();
+  Metadata meta = {{"format", "gatedrccb-optimizer"}, {"optimizer", optimizer.name()}};
+  for (auto& kv : st.scalars) {
+    char buf[40];
+    std::snprintf(buf, sizeof(buf), "%.17g", kv.second);
+    meta.emplace_back("scalar." + kv.first, buf);
+  }
+  save_safetensors<T>(path, st.tensors, meta);
+}
+
+template <class T>
+void load_optimizer_state(optim::Optimizer<T>& optimizer, const std::string& path) {
+  const char* op = "load_optimizer_state";
+  auto content = read_safetensors<T>(path, /*allow_nonfinite=*/false);
+  optim::OptimizerState<T> st;
+  st.tensors = std::move(content.tensors);
+  bool format_ok = false, kind_ok = false;
+  for (auto& kv : content.metadata) {
+    if (kv.first == "format") {
+      format_ok = kv.second == "gatedrccb-optimizer";
+    } else if (kv.first == "optimizer") {
+      kind_ok = kv.second == optimizer.name();
+      if (!kind_ok)
+        detail::file_fail(op, path, "holds the state of a ", kv.second, " optimizer, not ", optimizer.name());
+    } else if (kv.first.rfind("scalar.", 0) == 0) {
+      const char* b = kv.second.c_str();
+      char* e = nullptr;
+      const double v = std::strtod(b, &e);
+      if (kv.second.empty() || e != b + kv.second.size() || !std::isfinite(v))
+        detail::file_fail(op, path, "scalar '", kv.first.substr(7), "' is not a finite number ('", kv.second, "')");
+      st.scalars.emplace_back(kv.first.substr(7), v);
+    }
+  }
+  if (!format_ok) detail::file_fail(op, path, "not an optimizer state (metadata format is not gatedrccb-optimizer)");
+  if (!kind_ok) detail::file_fail(op, path, "the metadata does not name the optimizer");
+  try {
+    optimizer.load_state_dict(st);
+  } catch (const Error& e) {
+    detail::file_fail(op, path, e.what());
+  }
 }
 
 }  // namespace gatedrccb::io
