@@ -78,6 +78,14 @@ TEST_CASE("own layout: a simulated frame round-trips through the files") {
   data::write_frame(root, id, f);
   CHECK(data::frame_complete(root, id, false));
   CHECK_FALSE(data::frame_complete(root, id, true));  // no raw mosaics were written
+  // Resumability: a frame missing any one of its files is incomplete (and would be rendered again).
+  for (const std::string& rel : data::OwnLayout::frame_files(id, false)) {
+    const std::string p = root + "/" + rel, keep = p + ".keep";
+    REQUIRE(std::rename(p.c_str(), keep.c_str()) == 0);
+    CHECK_FALSE(data::frame_complete(root, id, false));
+    REQUIRE(std::rename(keep.c_str(), p.c_str()) == 0);
+  }
+  CHECK(data::OwnLayout::frame_files(id, false).size() == 22);  // 2 × (3 + 2 + 1 + 2) + 2 + 2 + 1 + 1
   data::write_splits(root, {{3, false}, {8, true}, {9, false}});
   io::save_calibration(root + "/calib.json", data::rig_calibration(imaging::Rig::make(cfg.scale), cfg));
 
