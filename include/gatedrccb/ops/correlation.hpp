@@ -240,7 +240,7 @@ inline void interp_grad(const T* a, const T* const* b, const T* w, const T* dwx,
 // temporaries live in these; every use overwrites what it reads. Slots: T 0-1 forward maps, 2-4 and 8 block rows,
 // 5-7 backward maps; int64 0-3 the gather's bucket arrays.
 template <class V>
-inline V* scratch(int slot, size_t n) {
+inline V* corr_scratch(int slot, size_t n) {
   thread_local std::vector<V> bufs[10];
   std::vector<V>& b = bufs[slot];
   if (b.size() < n) b.resize(n);
@@ -272,20 +272,20 @@ void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64
 template <class T, class Taps, class Add>
 void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t H, int64_t W, T* dst, const Taps& taps, const Add& add) {
   const int64_t E = 4 * S, targets = N * H * W;
-  int64_t* tgt = scratch<int64_t>(0, size_t(E));
-  T* wt = scratch<T>(7, size_t(E));
+  int64_t* tgt = corr_scratch<int64_t>(0, size_t(E));
+  T* wt = corr_scratch<T>(7, size_t(E));
   parallel_for(0, S, 4096, [&](int64_t a, int64_t b) {
     for (int64_t s = a; s < b; ++s) taps(s, tgt + 4 * s, wt + 4 * s);
   });
   // Counting sort of the taps by target, stable in tap order.
-  int64_t* start = scratch<int64_t>(1, size_t(targets + 1));
+  int64_t* start = corr_scratch<int64_t>(1, size_t(targets + 1));
   std::fill_n(start, targets + 1, int64_t(0));
   for (int64_t e = 0; e < E; ++e)
     if (tgt[size_t(e)] >= 0) ++start[size_t(tgt[size_t(e)] + 1)];
   for (int64_t t = 0; t < targets; ++t) start[size_t(t + 1)] += start[size_t(t)];
-  int64_t* order = scratch<int64_t>(2, size_t(start[size_t(targets)]));
+  int64_t* order = corr_scratch<int64_t>(2, size_t(start[size_t(targets)]));
   {
-    int64_t* pos = scratch<int64_t>(3, size_t(targets));
+    int64_t* pos = corr_scratch<int64_t>(3, size_t(targets));
     std::copy_n(start, targets, pos);
     for (int64_t e = 0; e < E; ++e) {
       const int64_t t = tgt[size_t(e)];
@@ -293,7 +293,7 @@ void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t H, int64_t W, T* ds
     }
   }
   parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
-    T* buf = scratch<T>(8, size_t(W * C));
+    T* buf = corr_scratch<T>(8, size_t(W * C));
     for (int64_t r = r0; r < r1; ++r) {
       std::fill_n(buf, W * C, T(0));
       for (int64_t x = 0; x < W; ++x) {
@@ -398,7 +398,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   // Kept for the backward when recording, else per-thread scratch.
   Tensor<T> rc, wc;
   if (rec) rc = Tensor<T>::empty({N, Pr, C});
-  T* Rw = rec ? rc.data() : detail::scratch<T>(0, size_t(N * Pr * C));
+  T* Rw = rec ? rc.data() : detail::corr_scratch<T>(0, size_t(N * Pr * C));
   detail::to_channels_last(right.detached_contiguous().data(), Rw, N, C, Pr);
   const T* R = Rw;
   T* Wd = nullptr;
@@ -409,7 +409,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   if (!sample) {
     // Warp: wc[n, p] = Σ_j w_j right[n, tap_j] (zero outside).
     if (rec) wc = Tensor<T>::empty({N, P, C});
-    Wd = rec ? wc.data() : detail::scratch<T>(1, size_t(N * P * C));
+    Wd = rec ? wc.data() : detail::corr_scratch<T>(1, size_t(N * P * C));
     parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
       detail::BilinearTaps<T> tp;
       for (int64_t i = a; i < b; ++i) {
@@ -430,9 +430,9 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
     detail::BilinearTaps<T> tp;
     const T* taps[4];
-    T* zero = detail::scratch<T>(4, size_t(C));
+    T* zero = detail::corr_scratch<T>(4, size_t(C));
     std::fill_n(zero, C, T(0));
-    T* lrow = detail::scratch<T>(2, size_t(W * C));
+    T* lrow = detail::corr_scratch<T>(2, size_t(W * C));
     for (int64_t r = r0; r < r1; ++r) {
       const int64_t n = r / H, y = r % H;
       detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
@@ -479,7 +479,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
           // Left channels-last in full, where a gather reads it at arbitrary pixels.
           T* Lw = nullptr;
           if (need[1] || (!sample && need[2])) {
-            Lw = detail::scratch<T>(5, size_t(N * P * C));
+            Lw = detail::corr_scratch<T>(5, size_t(N * P * C));
             detail::to_channels_last(lt.data(), Lw, N, C, P);
           }
 
@@ -489,10 +489,10 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
               parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
                 detail::BilinearTaps<T> tp;
                 const T* taps[4];
-                T* zero = detail::scratch<T>(4, size_t(C));
+                T* zero = detail::corr_scratch<T>(4, size_t(C));
                 std::fill_n(zero, C, T(0));
-                T* lrow = detail::scratch<T>(2, size_t(W * C));
-                T* grow = detail::scratch<T>(3, size_t(W * C));
+                T* lrow = detail::corr_scratch<T>(2, size_t(W * C));
+                T* grow = detail::corr_scratch<T>(3, size_t(W * C));
                 for (int64_t r = r0; r < r1; ++r) {
                   const int64_t n = r / H, y = r % H;
                   detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
@@ -560,7 +560,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
             // Left gradient, per row: Σ_k a_k(p) · warped[clamp(p + shift_k)].
             if (need[0]) {
               parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
-                T* grow = detail::scratch<T>(3, size_t(W * C));
+                T* grow = detail::corr_scratch<T>(3, size_t(W * C));
                 for (int64_t r = r0; r < r1; ++r) {
                   const int64_t n = r / H, y = r % H;
                   std::fill_n(grow, W * C, T(0));
@@ -582,7 +582,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
             if (need[1] || need[2]) {
               // Gradient of the warped map, gathered: the pixels p with clamp(p + shift_k) = q form a rectangle.
               const T* L = Lw;
-              T* GW = detail::scratch<T>(6, size_t(N * P * C));
+              T* GW = detail::corr_scratch<T>(6, size_t(N * P * C));
               auto range = [](int64_t q, int64_t d, int64_t size, int64_t& lo, int64_t& hi) {
                 lo = q == 0 ? 0 : q - d;
                 hi = q == size - 1 ? size - 1 : q - d;
@@ -615,7 +615,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                   detail::BilinearTaps<T> tp;
                   const T* taps[4];
                   T D[4];
-                  T* zero = detail::scratch<T>(4, size_t(C));
+                  T* zero = detail::corr_scratch<T>(4, size_t(C));
                   std::fill_n(zero, C, T(0));
                   for (int64_t i = a; i < b; ++i) {
                     const int64_t n = i / P, p = i % P;
