@@ -81,11 +81,10 @@ Tensor<T> scaled_dot_product_attention(const Tensor<T>& q, const Tensor<T>& k, c
           T* row = pb + l * S;
           T mx = row[0];
           for (int64_t s = 1; s < S; ++s) mx = std::max(mx, row[s]);
+          Eigen::Map<Eigen::Array<T, Eigen::Dynamic, 1>> r(row, S);
+          r = (r - mx).exp();  // Eigen's vectorised exp; rows sit at fixed offsets of aligned storage
           A sum = 0;
-          for (int64_t s = 0; s < S; ++s) {
-            row[s] = std::exp(row[s] - mx);
-            sum += A(row[s]);
-          }
+          for (int64_t s = 0; s < S; ++s) sum += A(row[s]);
           const T inv = T(A(1) / sum);
           for (int64_t s = 0; s < S; ++s) row[s] *= inv;
         }
@@ -230,6 +229,7 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
       parallel_for(0, N * H, grain, [&](int64_t b0, int64_t b1) {
         detail::Scratch<T> fq(L * D), fk(S * D), fv(S * Dv), num(L * Dv), dnum(L * Dv), dden(L), dkv(D * Dv), dks(D),
             tmp(std::max(L, S) * D);
+        std::vector<A> acc(static_cast<size_t>(D));
         for (int64_t b = b0; b < b1; ++b) {
           const int64_t n = b / H, h = b % H;
           const T* gb = pg + n * L * HDv + h * Dv;
@@ -251,11 +251,12 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
           }
           // dKV = φ(q)ᵀ dnum, dΣφ(k) = φ(q)ᵀ dden
           detail::gemm_serial<T>(true, false, D, Dv, L, T(1), fq.data(), D, dnum.data(), Dv, T(0), dkv.data(), Dv);
-          for (int64_t d = 0; d < D; ++d) {
-            A acc = 0;
-            for (int64_t l = 0; l < L; ++l) acc += A(dden[size_t(l)]) * A(fq[size_t(l * D + d)]);
-            dks[size_t(d)] = T(acc);
+          std::fill(acc.begin(), acc.end(), A(0));
+          for (int64_t l = 0; l < L; ++l) {
+            const A dl = A(dden[size_t(l)]);
+            for (int64_t d = 0; d < D; ++d) acc[size_t(d)] += dl * A(fq[size_t(l * D + d)]);
           }
+          for (int64_t d = 0; d < D; ++d) dks[size_t(d)] = T(acc[size_t(d)]);
           if (need[0]) {  // dφ(q) = dnum KVᵀ + dden ⊗ Σφ(k), times φ'(q)
             detail::gemm_serial<T>(false, true, L, D, Dv, T(1), dnum.data(), Dv, kv, Dv, T(0), tmp.data(), D);
             T* dqb = dq.data() + n * L * HD + h * D;
