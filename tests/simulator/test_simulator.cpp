@@ -281,3 +281,24 @@ TEST_CASE("the rig and its scaling") {
   CHECK(q.gated_left.fx == doctest::Approx(2401.082713 / 4));
   CHECK_GR_ERROR(Rig::make(0.0), "Rig::make:", "scale");
 }
+
+TEST_CASE("at night the RCCB camera sees the 808 nm flash through its NIR leakage") {
+  Scene s = empty_scene(true);
+  Object o{SemanticClass::building, Texture::plain, {0.0, 0.0, 0.0}, 0.8, 1.0, {}, 0, 7};  // black in the visible
+  s.add(make_box({-20, -1, 30}, {0.0, 30, 30.5}), s.add_object(o));                        // left half of the view
+  s.bvh.build(s.prims);
+  SimConfig cfg;
+  cfg.scale = 0.05;
+  cfg.night = true;
+  cfg.rccb.noise = false;
+  const CameraModel cam = Rig::make(cfg.scale).rccb_left;
+  const int64_t W = cam.width, HW = W * cam.height, row = 2;  // a row above the horizon: wall on the left, sky right
+  for (double flash : {30.0, 0.0}) {
+    cfg.flash_power = flash;
+    Tensor<float> img;
+    imaging::detail::render_rccb(s, cam, {}, cfg, Generator(4), img, nullptr);
+    const float wall = img.data()[HW + row * W + 1], sky = img.data()[HW + row * W + W - 2];  // clear channel
+    if (flash > 0) CHECK(wall > 1.5f * sky);
+    else CHECK(wall < sky);
+  }
+}
