@@ -101,6 +101,15 @@ TEST_CASE("npz: corrupt files throw naming the file") {
     npz_test::write(p, b);
     CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "compression method 12");
   }
+  {
+    // a deflated member that claims far more bytes than deflate can produce (found by fuzz_npz): refused before
+    // any allocation
+    auto b = npz_test::zip({{"arr_0.npy", npz_test::npy_f32({2, 2}, {1, 2, 3, 4})}}, true, false);
+    const size_t cd = b.size() - 22 - (46 + 9);
+    b[cd + 24] = 0xFF, b[cd + 25] = 0xFF, b[cd + 26] = 0xFF, b[cd + 27] = 0x3F;
+    npz_test::write(p, b);
+    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "1032:1");
+  }
   CHECK_GR_ERROR(gd::load_npz<float>(d + "/missing.npz"), "load_npz:", "missing.npz");
 }
 

@@ -3,7 +3,8 @@
 // key "arr_0", float32 720×1280 metres; reference/gated.md §3). An .npz is a ZIP file of .npy members, stored
 // (method 0) or deflated (method 8, np.savez_compressed). The reader trusts only the central directory for sizes
 // and methods (np.savez writes ZIP64 local headers with 0xFFFFFFFF sizes), validates every offset and length
-// against the file before reading, bounds the decompressed size, checks the CRC-32, then parses the member as a
+// against the file before reading, bounds the decompressed size (2 GiB, and deflate's 1032:1 ratio, before any
+// allocation), checks the CRC-32, then parses the member as a
 // .npy (io/npy.hpp's header parser; C order, dtypes f4 f8 u1 u2). Errors: gatedrccb::Error "load_npz: '<path>': ...".
 #include <zlib.h>
 
@@ -98,6 +99,10 @@ inline std::vector<unsigned char> zip_read(io::detail::FileReader& f, const ZipE
   const std::string& path = f.path();
   if (z.usize > kNpzMaxMember)
     io::detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes (limit ", kNpzMaxMember, ")");
+  // Deflate cannot expand data more than 1032:1, so a size claim beyond that is a lie: refuse it before allocating.
+  if (z.method == 8 && z.usize > z.csize * 1032 + 1024)
+    io::detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes from ", z.csize,
+                          " compressed bytes (more than deflate's 1032:1)");
   if (z.method != 0 && z.method != 8)
     io::detail::file_fail(op, path, "member '", z.name, "' uses compression method ", z.method,
                           " (only stored and deflate are supported)");

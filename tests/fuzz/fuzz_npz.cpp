@@ -1,0 +1,41 @@
+// libFuzzer target for data::load_npz (ZIP directory, stored/deflate members, CRC, the .npy member): every input
+// is written to a file and read as float and as double, by key arr_0 and by listing its keys. The reader may only
+// throw gatedrccb::Error; anything else is a finding (see README.md). Needs zlib: link with -lz.
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include <unistd.h>
+
+#include <gatedrccb/data/npz.hpp>
+
+namespace {
+const std::string& input_path() {
+  static const std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") + "/gatedrccb_fuzz_npz_" +
+                               std::to_string(getpid()) + ".npz";
+  return p;
+}
+template <class T>
+void read_as() {
+  try {
+    for (const auto& k : gatedrccb::data::npz_keys(input_path())) {
+      auto t = gatedrccb::data::load_npz<T>(input_path(), k.size() > 64 ? "arr_0" : k);
+      if (t.numel() != gatedrccb::shape_numel(t.shape())) std::abort();
+      volatile T sink = 0;
+      for (T v : t.to_vector()) sink = sink + v;
+    }
+  } catch (const gatedrccb::Error&) {
+  }
+}
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  std::FILE* f = std::fopen(input_path().c_str(), "wb");
+  if (!f) return 0;
+  if (size) std::fwrite(data, 1, size, f);
+  std::fclose(f);
+  read_as<float>();
+  read_as<double>();
+  return 0;
+}
