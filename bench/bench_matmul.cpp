@@ -163,6 +163,18 @@ int main(int argc, char** argv) {
                     te.median_ms / to.median_ms, "eigen direct"};
       rep.add(re);
       rep.add(ro);
+      if (gr::detail::own_sgemm_enabled()) {
+        // The same tiles with Eigen inside instead of the AVX-512 kernel.
+        auto our_eigen = [&] {
+          Eigen::setNbThreads(1);
+          gr::detail::own_sgemm_enabled() = false;
+          ours(c, nullptr, a.data(), b.data(), c2.data());
+          gr::detail::own_sgemm_enabled() = true;
+        };
+        auto [te4, tq] = time_pair(our, our_eigen, budget);
+        rep.add({std::string("  tiles on Eigen ") + c.name, shape_of(c), thr, tq, flop / tq.median_ms * 1e-6, 0,
+                 te4.median_ms / tq.median_ms, "ours (AVX-512 kernel)"});
+      }
       // The public op on tensors over the same data (a fresh output each call; transposes as strided views).
       {
         using TF = gr::Tensor<float>;

@@ -138,3 +138,14 @@ TEST_CASE("gemm gives bitwise the same result for 1 and 2 threads and in its ser
   CHECK(c1 == c2);
   CHECK(c1 == cs);
 }
+
+TEST_CASE("float gemm on the AVX-512 kernel's edges: partial micro-tiles, several k slices and column blocks") {
+  // 12×32 micro-tiles, k in slices of 256, columns in blocks of 4096 (gemm_avx512.hpp); Eigen where not built.
+  for (bool ta : {false, true})
+    for (bool tb : {false, true}) {
+      check_one<float>(ta, tb, 37, 75, 600, 0.5f, 0.75f, 3, 1e-6);
+      check_one<float>(ta, tb, 13, 33, 257, 1.0f, 0.0f, 0, 1e-6);
+      check_one<float>(ta, tb, 25, 4200, 20, 1.0f, 1.0f, 1, 1e-6);
+      check_one<float>(ta, tb, 150, 40, 513, -2.0f, 0.0f, 0, 1e-6);
+    }
+}

@@ -15,7 +15,9 @@
 // order on the calling thread, for callers that are already inside a parallel block (e.g. one image of a batch
 // per block). Both give bitwise-identical results.
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
+#include <type_traits>
 
 // GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics once Eigen's kernels are inlined here
 // (a known false positive of _mm256_undefined_pd); it is silenced for this header only.
@@ -26,6 +28,7 @@
 #include <Eigen/Core>
 
 #include "../core/parallel.hpp"
+#include "gemm_avx512.hpp"
 
 namespace gatedrccb {
 namespace detail {
@@ -68,6 +71,17 @@ inline GemmTiling gemm_tiling(int64_t m, int64_t n, int64_t k) {
   return t;
 }
 
+// The hand-written AVX-512 kernel (gemm_avx512.hpp) takes float tiles from this size on; smaller ones go to
+// Eigen, whose coefficient-based path is better for tiny products. A switch for benchmarks (A/B in one process).
+inline std::atomic<bool>& own_sgemm_enabled() {
+  static std::atomic<bool> on{true};
+  return on;
+}
+inline bool use_own_sgemm(int64_t mm, int64_t nn, int64_t k) {
+  return own_sgemm_enabled().load(std::memory_order_relaxed) && mm >= 8 && nn >= 16 && k >= 8 &&
+         mm * nn * k >= (int64_t(1) << 15);
+}
+
 // One tile: C[i0:i0+mm, j0:j0+nn] of the product, by Eigen on the calling thread.
 template <class T>
 void gemm_tile(bool trans_a, bool trans_b, int64_t i0, int64_t mm, int64_t j0, int64_t nn, int64_t k, T alpha,
@@ -83,6 +97,14 @@ void gemm_tile(bool trans_a, bool trans_b, int64_t i0, int64_t mm, int64_t j0, i
       C *= beta;
     return;
   }
+#if GATEDRCCB_HAS_AVX512_SGEMM
+  if constexpr (std::is_same_v<T, float>) {
+    if (use_own_sgemm(mm, nn, k)) {
+      sgemm_avx512_tile(trans_a, trans_b, i0, mm, j0, nn, k, alpha, a, lda, b, ldb, beta, c, ldc);
+      return;
+    }
+  }
+#endif
   // A tile of op(A) is rows i0.. of A, or columns i0.. of the stored k×m matrix; likewise for B.
   const CMap A = trans_a ? CMap(a + i0, k, mm, Stride(lda)) : CMap(a + i0 * lda, mm, k, Stride(lda));
   const CMap B = trans_b ? CMap(b + j0 * ldb, nn, k, Stride(ldb)) : CMap(b + j0, k, nn, Stride(ldb));
