@@ -86,11 +86,13 @@ Tensor<T> broadcast_back(const Tensor<T>& g, const Shape& full, const std::vecto
   return expand(gk, full).detached_contiguous();
 }
 
+// Sums (or means: divided by the count in the accumulator's precision) over the flagged dims, keepdim-shaped.
 template <class T>
-Tensor<T> sum_dims(const Tensor<T>& x, const std::vector<bool>& red, T scale) {
+Tensor<T> sum_dims(const Tensor<T>& x, const std::vector<bool>& red, bool mean) {
+  using A = acc_t<T>;
   return reduce_dims_fast(
-      x, red, acc_t<T>(0), [](acc_t<T> a, T v) { return a + acc_t<T>(v); }, [](acc_t<T> a, acc_t<T> b) { return a + b; },
-      [scale](acc_t<T> a, int64_t) { return T(a * acc_t<T>(scale)); });
+      x, red, A(0), [](A a, T v) { return a + A(v); }, [](A a, A b) { return a + b; },
+      [mean](A a, int64_t n) { return T(mean ? a / A(n) : a); });
 }
 
 template <class T>
@@ -115,7 +117,7 @@ Tensor<T> sum_impl(const Tensor<T>& x, const std::vector<bool>& red, bool keepdi
   const Shape& sh = x.shape();
   const int64_t cnt = reduced_count(sh, red);
   const T scale = mean ? T(1) / T(cnt) : T(1);
-  Tensor<T> r = sum_dims(x, red, scale);
+  Tensor<T> r = sum_dims(x, red, mean);
   Tensor<T> out = Tensor<T>::make_view(r, reduced_shape(sh, red, keepdim),
                                        contiguous_strides(reduced_shape(sh, red, keepdim)), 0);
   if (mean && cnt == 0) std::fill_n(out.data(), out.numel(), std::numeric_limits<T>::quiet_NaN());
@@ -146,7 +148,7 @@ Tensor<T> amax_impl(const Tensor<T>& x, const std::vector<bool>& red, bool keepd
     autograd::record<T>(out, "amax", {x}, [xs, rk, red](const Tensor<T>& g, const std::vector<bool>&) {
       // The gradient is split evenly among the elements equal to the maximum (PyTorch's amax rule).
       Tensor<T> mask = map2(xs, rk, "amax", [](T v, T m) { return v == m ? T(1) : T(0); });
-      Tensor<T> cnt = sum_dims(mask, red, T(1));
+      Tensor<T> cnt = sum_dims(mask, red, false);
       Tensor<T> share = map2(reshape(g, rk.shape()), cnt, "amax", [](T gv, T c) { return gv / c; });
       return std::vector<Tensor<T>>{map2(mask, share, "amax", [](T m, T s) { return m * s; })};
     });
