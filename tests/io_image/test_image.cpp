@@ -111,11 +111,17 @@ TEST_CASE("truncated and corrupted PNG / TIFF files are rejected, never crash") 
     write_bytes(p, std::vector<unsigned char>(bytes.begin(), bytes.begin() + long(keep)));
     CHECK_THROWS_AS(io::load_image<float>(p), gatedrccb::Error);
   }
-  // Absurd size in the IHDR.
+  // Absurd size in the IHDR (width 0x7F000032).
   auto evil = bytes;
   evil[16] = 0x7F;
   write_bytes(p, evil);
   CHECK_THROWS_AS(io::load_image<float>(p), gatedrccb::Error);
+  // A plausible-looking but huge header (30000×30000) is refused before anything is allocated.
+  auto big = bytes;
+  const unsigned char dim[4] = {0x00, 0x00, 0x75, 0x30};
+  for (int i = 0; i < 4; ++i) big[size_t(16 + i)] = dim[i], big[size_t(20 + i)] = dim[i];
+  write_bytes(p, big);
+  CHECK_GR_ERROR(io::load_image<float>(p), "load_image:", "trunc.png");
 
   const std::string gt = tmp_path("good.tiff");
   io::save_tiff16(gt, img);

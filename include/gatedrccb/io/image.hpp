@@ -31,6 +31,7 @@ namespace gatedrccb::io {
 
 // Largest side a reader accepts (a guard against absurd headers; 8 MP RCCB frames are 3840×2160).
 inline constexpr int64_t kMaxImageSide = 1 << 15;
+inline constexpr int64_t kMaxImageSamples = int64_t(1) << 27;  // 134 M samples (e.g. 8192×4096×4)
 
 struct ImageInfo {
   int64_t width = 0, height = 0, channels = 0;
@@ -88,6 +89,9 @@ std::vector<S> interleaved_from_planar(const Tensor<T>& img, const std::string& 
 inline void check_dims(const char* op, const std::string& path, int64_t w, int64_t h, int64_t c) {
   check(w >= 1 && h >= 1 && w <= kMaxImageSide && h <= kMaxImageSide, op, path, ": bad image size ", w, "x", h);
   check(c >= 1 && c <= 4, op, path, ": unsupported channel count ", c);
+  // The decoders allocate from the header alone: refuse what no camera here produces (8 MP × 4 × 16 bit = 64 MiB).
+  check(w * h * c <= kMaxImageSamples, op, path, ": image of ", w, "x", h, "x", c, " samples exceeds the limit of ",
+        kMaxImageSamples);
 }
 
 template <class T>
