@@ -86,7 +86,7 @@ double thread_cpu_ms() {
 
 // bench::time_it, or in --cpu mode the thread's CPU time (median and min of a few runs after one warm-up).
 bench::Timing timed(const std::function<void()>& f) {
-  if (!g_cpu_mode) return timed(f);
+  if (!g_cpu_mode) return bench::time_it(f);
   f();
   std::vector<double> ms;
   double total = 0;

@@ -290,7 +290,8 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
 inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
   const Window2d& g = s.g;
   const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, taps = g.taps();
-  const int64_t cc = std::min<int64_t>(s.Cg, std::max<int64_t>(1, (64 + taps - 1) / taps));
+  // Chunks of a quarter of the group's channels (at least 64 GEMM rows): few repacks of gY, 4 balanced blocks.
+  const int64_t cc = std::min<int64_t>(s.Cg, std::max<int64_t>((64 + taps - 1) / taps, (s.Cg + 3) / 4));
   const int64_t chunks = (s.Cg + cc - 1) / cc;
   parallel_for(0, s.N * G * chunks, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
