@@ -5,7 +5,8 @@
 // turns Eigen's threading back on so that "Eigen direct, 2 threads" is Eigen's own parallel GEMM: the fair peer.
 // Our path sets Eigen::setNbThreads(1), so inside our tiles Eigen runs exactly its serial code, as in the library.
 //
-//   bench_matmul [out.json] [--explore] [--only NAME]
+//   bench_matmul [out.json] [--explore] [--kernel-ab] [--only NAME]
+//   --kernel-ab: only the 1-thread CPU-time A/B of the AVX-512 tile kernel against Eigen in the same tiles
 //   --explore also times several tilings per shape (how the tiling rule was chosen); --only runs matching cases
 #undef EIGEN_DONT_PARALLELIZE
 // GCC 12's false -Wmaybe-uninitialized inside its AVX-512 intrinsics once Eigen's kernels are inlined (see gemm.hpp).
@@ -15,6 +16,7 @@
 #include <Eigen/Core>
 
 #include <malloc.h>
+#include <time.h>
 
 #include <cstdio>
 #include <cstring>
@@ -90,6 +92,34 @@ std::pair<bench::Timing, bench::Timing> time_pair(const std::function<void()>& f
   return {med(tf), med(tg)};
 }
 
+// Thread CPU time of f and g alternately: on a machine shared with other jobs, time spent descheduled does not
+// count, so 1-thread A/B ratios stay steady where wall-clock medians swing by 2x.
+std::pair<bench::Timing, bench::Timing> cpu_time_pair(const std::function<void()>& f, const std::function<void()>& g,
+                                                      int reps) {
+  auto now = [] {
+    timespec t;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return t.tv_sec * 1e3 + t.tv_nsec * 1e-6;
+  };
+  f();
+  g();
+  std::vector<double> tf, tg;
+  for (int r = 0; r < reps; ++r) {
+    const double t0 = now();
+    f();
+    const double t1 = now();
+    g();
+    const double t2 = now();
+    tf.push_back(t1 - t0);
+    tg.push_back(t2 - t1);
+  }
+  auto med = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return bench::Timing{v[v.size() / 2], v.front(), int(v.size())};
+  };
+  return {med(tf), med(tg)};
+}
+
 std::string shape_of(const Case& c) {
   char buf[96];
   std::snprintf(buf, sizeof buf, "%s%lldx%lld * %s%lldx%lld", c.ta ? "T" : "", (long long)c.m, (long long)c.k,
@@ -107,11 +137,13 @@ int main(int argc, char** argv) {
   mallopt(M_MMAP_THRESHOLD, 128 << 20);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
   std::string json = "bench_matmul.json";
-  bool explore = false;
+  bool explore = false, kernel_ab = false;
   std::string only;  // --only SUBSTRING: just the cases whose name contains it
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--explore") == 0)
       explore = true;
+    else if (std::strcmp(argv[i], "--kernel-ab") == 0)
+      kernel_ab = true;
     else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc)
       only = argv[++i];
     else
@@ -147,6 +179,27 @@ int main(int argc, char** argv) {
     gen.fill_uniform<float>(b.data(), int64_t(b.size()), -1, 1);
     const double flop = 2.0 * double(c.m) * double(c.n) * double(c.k);
     const double budget = flop > 1e10 ? 3.0 : 1.5;
+    if (kernel_ab) {
+      // 1 thread, thread CPU time: the AVX-512 tile kernel against Eigen in the same tiles.
+      gr::set_num_threads(1);
+      Eigen::setNbThreads(1);
+      auto own = [&] {
+        gr::detail::own_sgemm_enabled() = true;
+        ours(c, nullptr, a.data(), b.data(), c2.data());
+      };
+      auto eig_tiles = [&] {
+        gr::detail::own_sgemm_enabled() = false;
+        ours(c, nullptr, a.data(), b.data(), c2.data());
+        gr::detail::own_sgemm_enabled() = true;
+      };
+      const int reps = int(std::clamp(2e10 / flop, 5.0, 200.0));
+      auto [tk, te] = cpu_time_pair(own, eig_tiles, reps);
+      rep.add({std::string("cpu A/B: tiles on Eigen ") + c.name, shape_of(c), 1, te, flop / te.median_ms * 1e-6, 0,
+               0, ""});
+      rep.add({std::string("cpu A/B: AVX-512 kernel ") + c.name, shape_of(c), 1, tk, flop / tk.median_ms * 1e-6, 0,
+               te.median_ms / tk.median_ms, "tiles on Eigen (cpu time)"});
+      continue;
+    }
     for (int thr = 1; thr <= max_threads; ++thr) {
       gr::set_num_threads(thr);
       auto eig = [&] {
@@ -163,7 +216,7 @@ int main(int argc, char** argv) {
                     te.median_ms / to.median_ms, "eigen direct"};
       rep.add(re);
       rep.add(ro);
-      if (gr::detail::own_sgemm_enabled()) {
+      if (GATEDRCCB_HAS_AVX512_SGEMM && gr::detail::own_sgemm_enabled()) {
         // The same tiles with Eigen inside instead of the AVX-512 kernel.
         auto our_eigen = [&] {
           Eigen::setNbThreads(1);
