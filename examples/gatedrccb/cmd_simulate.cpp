@@ -55,6 +55,13 @@ int run_simulate(const SimulateOptions& o) {
   imaging::SimConfig cfg;
   cfg.scale = o.scale, cfg.fog = o.fog, cfg.raw_mosaic = o.raw;
   data::prepare_root(o.out, o.raw);
+  // Resuming into a folder rendered at another scale would mix resolutions: refuse.
+  if (io::file_exists(o.out + "/calib.json")) {
+    const io::Calibration old = io::load_calibration(o.out + "/calib.json");
+    if (old.extra.contains("scale") && old.extra["scale"].is_number() && old.extra["scale"].get<double>() != o.scale)
+      fail("simulate", o.out, " holds frames rendered at --scale ", old.extra["scale"].get<double>(),
+           "; use another --out or the same scale");
+  }
   io::save_calibration(o.out + "/calib.json", data::rig_calibration(imaging::Rig::make(o.scale), cfg));
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<uint64_t, bool>> done;
