@@ -36,6 +36,7 @@ int run_demo(const DemoOptions& o) {
   const std::string ds = o.out + "/dataset", pics = o.out + "/pictures";
   data::prepare_root(ds, false);
   data::detail::make_dirs(pics);
+  data::detail::make_dirs(o.out + "/baseline_pred");
   SimConfig cfg;
   cfg.scale = o.scale;
   io::save_calibration(ds + "/calib.json", data::rig_calibration(Rig::make(o.scale), cfg));
@@ -57,7 +58,7 @@ int run_demo(const DemoOptions& o) {
     // Baseline: ratio depth from the left slices and the passive captures.
     const auto& ex = night ? cfg.gated.exposure_night_us : cfg.gated.exposure_day_us;
     const Tensor<float> pred = ratio_depth(f.gated_left, f.passive_left, ex, cfg.gated);
-    data::detail::save_npy_f32(o.out + "/baseline_ratio_depth_" + tag + ".npy", pred);
+    data::detail::save_npy_f32(o.out + "/baseline_pred/" + id + ".npy", pred);  // `gatedrccb eval --pred` reads these
     save_rgb(pics + "/contact_sheet_" + tag + ".png", contact_sheet(f));
     save_rgb(pics + "/gated_slices_rgb_" + tag + ".png", slices_rgb(f.gated_left));
     save_rgb(pics + "/depth_gt_" + tag + ".png", colorize_depth(f.depth_left));
@@ -95,7 +96,7 @@ int run_demo(const DemoOptions& o) {
   io::write_file_atomic(o.out + "/metrics.md", md, "demo");
   io::save_json(o.out + "/metrics.json", js, "demo");
   std::printf("%s", md.c_str());
-  std::printf("\nwrote %s/{dataset,pictures,metrics.md,metrics.json} in %.1f s\n", o.out.c_str(),
+  std::printf("\nwrote %s/{dataset,pictures,baseline_pred,metrics.md,metrics.json} in %.1f s\n", o.out.c_str(),
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return 0;
 }
