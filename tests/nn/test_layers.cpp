@@ -68,6 +68,7 @@ TEST_CASE("layer parameter names and shapes as torch.nn") {
   CHECK(names(nn::BatchNorm2d<float>(4, 1e-5, 0.1, true, false).state_dict()) == std::vector<std::string>{"weight", "bias"});
   nn::LayerNorm<float> ln({3, 4});
   CHECK(ln.weight.shape() == gatedrccb::Shape{3, 4});
+  CHECK(nn::LayerNorm<float>({5}).normalized_shape == gatedrccb::Shape{5});
   nn::Linear<float> lin(5, 3, true, g);
   CHECK(lin.weight.shape() == gatedrccb::Shape{3, 5});
   CHECK(lin.bias.shape() == gatedrccb::Shape{3});
