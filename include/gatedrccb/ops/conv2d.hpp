@@ -369,7 +369,9 @@ inline void axpy_strided(T a, const T* s, int64_t ss, T* d, int64_t ds, int64_t 
 
 // acc[0..16) += a[i] · b[i·sb], lane i % 16 of the run [lo, hi): a fixed summation order that still vectorises.
 template <class T>
-inline void dot_lanes(const T* a, const T* b, int64_t sb, int64_t lo, int64_t hi, T* acc) {
+inline void dot_lanes(const T* a, const T* b, int64_t sb, int64_t lo, int64_t hi, T* acc_out) {
+  T acc[16];  // a local copy: acc_out might alias a or b as far as the compiler knows, which blocks vectorising
+  for (int k = 0; k < 16; ++k) acc[k] = acc_out[k];
   int64_t i = lo;
   if (sb == 1) {
     for (; i + 16 <= hi; i += 16)
@@ -379,6 +381,7 @@ inline void dot_lanes(const T* a, const T* b, int64_t sb, int64_t lo, int64_t hi
       for (int k = 0; k < 16; ++k) acc[k] += a[i + k] * b[(i + k) * sb];
   }
   for (int k = 0; i < hi; ++i, ++k) acc[k] += a[i] * b[i * sb];
+  for (int k = 0; k < 16; ++k) acc_out[k] = acc[k];
 }
 
 template <class T>
