@@ -57,6 +57,12 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
   endif()
   if(GATEDRCCB_NATIVE)
     target_compile_options(gatedrccb_dev_flags INTERFACE -march=native)
+    # GCC 12's SLP vectoriser miscompiles with AVX-512 enabled (-march=native on an AVX-512 CPU, or x86-64-v4):
+    # in a test, `std::vector<double> w{1, 1, 0, 0}` came out as {1, 1, 1, 1} at -O2 and -O3. The library's hot
+    # kernels use intrinsics or Eigen, which do not need SLP, so it is switched off for this compiler.
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+      target_compile_options(gatedrccb_dev_flags INTERFACE -fno-tree-slp-vectorize)
+    endif()
   endif()
   # Tests and tools always run optimised, whatever the build type says (the suite must run in minutes).
   target_compile_options(gatedrccb_dev_flags INTERFACE $<$<NOT:$<CONFIG:Release,RelWithDebInfo>>:-O2>)

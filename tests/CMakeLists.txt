@@ -2,11 +2,15 @@
 # Several small executables keep rebuilds local and let the 2 cores build in parallel; every test TU includes only
 # the layer headers it tests. tests/common/ holds the shared doctest main and the gradient-check harness.
 set(GATEDRCCB_TEST_FILTER "" CACHE STRING "Regex: build only the test groups (folders) whose name matches")
+# Tests are optimised, but at -O1: the suites run in seconds either way, and -O1 halves the compile time of the
+# template-heavy test files (51 s -> 25 s of CPU for tests/nn/test_layers.cpp), which dominates CI on 2 cores.
+set(GATEDRCCB_TEST_OPT "-O1" CACHE STRING "Optimisation flag of the test executables")
 
 add_library(gatedrccb_test_main OBJECT common/doctest_main.cpp)
 target_link_libraries(gatedrccb_test_main PUBLIC doctest::doctest gatedrccb gatedrccb_dev_flags)
 # Tests fill every freshly allocated tensor with NaN, so an op that leaves an element unwritten fails its test.
 target_compile_definitions(gatedrccb_test_main PUBLIC GATEDRCCB_POISON_EMPTY)
+target_compile_options(gatedrccb_test_main PUBLIC ${GATEDRCCB_TEST_OPT})
 
 file(GLOB gatedrccb_test_groups LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")
 foreach(dir IN LISTS gatedrccb_test_groups)
@@ -31,7 +35,8 @@ foreach(dir IN LISTS gatedrccb_test_groups)
   endif()
   target_include_directories(test_${group} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/common")
   add_test(NAME ${group} COMMAND test_${group})
-  set_tests_properties(${group} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+  # Passive waiting: spinning OpenMP threads cost ~10x wall time when other processes share the 2 cores.
+  set_tests_properties(${group} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=passive")
 endforeach()
 
 # libFuzzer targets (tests/fuzz/*.cpp), built when configured with clang and -DGATEDRCCB_BUILD_FUZZ=ON:
