@@ -154,7 +154,12 @@ void add_into(Tensor<T>& dst, const Tensor<T>& src) {
 template <class T>
 void accumulate(Tensor<T>& slot, const Tensor<T>& g) {
   if (!slot.defined()) {
-    slot = contiguous_copy(g);  // own storage: g may alias another gradient or a saved tensor
+    // Take g's buffer when nothing else can see it (the usual case: a fresh gradient from a backward kernel);
+    // otherwise copy, since g may alias another gradient, a saved tensor or the caller's grad_output.
+    const auto& im = g.impl();
+    const bool sole = im.use_count() == 1 && im->storage.use_count() == 1 && im->contiguous && im->offset == 0 &&
+                      im->storage->size() == im->numel && !im->meta;
+    slot = sole ? g : contiguous_copy(g);
   } else {
     add_into(slot, g);
   }

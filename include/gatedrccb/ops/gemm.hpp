@@ -20,10 +20,12 @@
 #include <type_traits>
 
 // GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics once Eigen's kernels are inlined here
-// (a known false positive of _mm256_undefined_pd); it is silenced for this header only.
+// (a known false positive of _mm256_undefined_pd; at -O1 it is reported as -Wuninitialized); it is silenced
+// for this header only.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 #include <Eigen/Core>
 
