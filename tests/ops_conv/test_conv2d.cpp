@@ -1,6 +1,12 @@
 // conv2d: hand-computed forward cases, a naive 7-loop reference across options, gradients in double for every
 // option (stride, padding, dilation, groups incl. depthwise, rectangular kernels, bias or not, sizes 1), the
 // pointwise and depthwise fast paths against the general im2col path, errors, and thread-count determinism.
+// GCC 12 at -O1/-O2 with AVX-512 flags Eigen's float GEMM (its _mm512_undefined_ps idiom, inlined from
+// avx512fintrin.h into Eigen's ptranspose) as "used uninitialized": a false positive inside system headers, which
+// this file instantiates through conv2d's portable float path.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#endif
 #include <doctest/doctest.h>
 
 #include <gatedrccb/core.hpp>

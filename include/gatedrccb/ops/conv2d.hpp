@@ -384,6 +384,22 @@ inline void dot_lanes(const T* a, const T* b, int64_t sb, int64_t lo, int64_t hi
   for (int k = 0; k < 16; ++k) acc_out[k] = acc[k];
 }
 
+#if GATEDRCCB_CONV_AVX512
+// fp32, unit stride: the same lanes in one zmm, the ragged tail by a masked load instead of a scalar loop (the
+// depthwise weight gradient's rows start at lo = 1 for the left taps, so the tail is 15 of 128 elements).
+inline void dot_lanes(const float* a, const float* b, int64_t sb, int64_t lo, int64_t hi, float* acc_out) {
+  if (sb != 1) return dot_lanes<float>(a, b, sb, lo, hi, acc_out);
+  __m512 acc = _mm512_loadu_ps(acc_out);
+  int64_t i = lo;
+  for (; i + 16 <= hi; i += 16) acc = _mm512_fmadd_ps(_mm512_loadu_ps(a + i), _mm512_loadu_ps(b + i), acc);
+  if (i < hi) {
+    const __mmask16 m = __mmask16((1u << (hi - i)) - 1);
+    acc = _mm512_mask3_fmadd_ps(_mm512_maskz_loadu_ps(m, a + i), _mm512_maskz_loadu_ps(m, b + i), acc, m);
+  }
+  _mm512_storeu_ps(acc_out, acc);
+}
+#endif
+
 template <class T>
 T sum_lanes(const T* acc) {
   T r = 0;
