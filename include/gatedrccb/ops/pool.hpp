@@ -141,6 +141,14 @@ Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
   const T* xp = x.data();
   T* op = out.data();
   int32_t* ap = arg ? arg->data() : nullptr;
+  // Taps of each output column that fall inside the input, computed once (the same for every row and plane).
+  std::vector<int64_t> jlo(size_t(g.Wo)), jhi(size_t(g.Wo));
+  for (int64_t ow = 0; ow < g.Wo; ++ow) {
+    int64_t lo = 0, hi = g.kw;
+    while (lo < hi && ow * g.sw - g.pw + lo * g.dw < 0) ++lo;
+    while (hi > lo && ow * g.sw - g.pw + (hi - 1) * g.dw >= g.W) --hi;
+    jlo[size_t(ow)] = lo, jhi[size_t(ow)] = hi;
+  }
   parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
     for (int64_t p = b; p < e; ++p) {
       const T* xpl = xp + p * HW;
@@ -148,12 +156,12 @@ Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
         for (int64_t ow = 0; ow < g.Wo; ++ow) {
           T best = -std::numeric_limits<T>::infinity();
           int64_t at = -1;
+          const int64_t j0 = jlo[size_t(ow)], j1 = jhi[size_t(ow)], cbase = ow * g.sw - g.pw;
           for (int64_t i = 0; i < g.kh; ++i) {
             const int64_t h = oh * g.sh - g.ph + i * g.dh;
             if (h < 0 || h >= g.H) continue;
-            for (int64_t j = 0; j < g.kw; ++j) {
-              const int64_t c = ow * g.sw - g.pw + j * g.dw;
-              if (c < 0 || c >= g.W) continue;
+            for (int64_t j = j0; j < j1; ++j) {
+              const int64_t c = cbase + j * g.dw;
               const T v = xpl[h * g.W + c];
               if (at < 0 || v > best || std::isnan(v)) {
                 best = v;
