@@ -50,11 +50,19 @@ TEST_CASE("the fitting routine reproduces the stored defaults") {
   const GatingFit f = fit_gating_defaults(PulseShape::rectangular);
   const GatingConfig d = GatingConfig::defaults();
   CHECK(f.rms_dn_all == doctest::Approx(kDefaultFitRmsDn).epsilon(0.01));
-  // The optimum is flat (slice 1's rising edge trades delay against pulse width), and compiler flags change the
-  // last bits of the Nelder-Mead path: the parameters agree to a few metres / per cent, the error to 1 %.
-  for (size_t k = 0; k < 3; ++k) {
-    CHECK(std::abs(f.config.slices[k].delay_m - d.slices[k].delay_m) < 3.0);
-    CHECK(f.config.slices[k].amplitude == doctest::Approx(d.slices[k].amplitude).epsilon(0.05));
+  // The optimum is flat: a slice's delay trades against its gate and pulse widths with almost no change in the
+  // error, and compiler flags (-O1 vs -O3 summation order) move the Nelder-Mead path to another point of that
+  // valley (a delay 17 m away at the same 71.6 DN, with error moved between slices: slice 2 at 10.6 instead of
+  // 7.5 DN). So the refit is compared by what it fits at the measured samples, not by its parameters: the total
+  // error to 1 % (above), and each slice within 1.5x of the stored fit's error.
+  for (int k = 0; k < 3; ++k) {
+    double e_fit = 0, e_def = 0;
+    for (size_t i = 0; i < kMeasuredZ.size(); ++i) {
+      const double m = kMeasuredC[size_t(k)][i];
+      e_fit += std::pow(gating_profile(f.config, k, kMeasuredZ[i]) / kDnToUnit - m, 2);
+      e_def += std::pow(gating_profile(d, k, kMeasuredZ[i]) / kDnToUnit - m, 2);
+    }
+    CHECK(std::sqrt(e_fit / double(kMeasuredZ.size())) <= std::sqrt(e_def / double(kMeasuredZ.size())) * 1.5 + 2.0);
   }
   int n = 0;
   const auto xs = brightest_crossovers(f.config, n);
