@@ -1,8 +1,7 @@
 #pragma once
 // Whole-file reading and atomic writing for the io/ layer (ARCHITECTURE.md: a bad or interrupted write never
-// leaves a partial file in place of a good one). write_file_atomic writes "<path>.tmp-<pid>-<n>" in the same
-// folder, flushes and closes it, then renames it over `path` (rename is atomic on POSIX within one filesystem).
-#include <atomic>
+// leaves a partial file in place of a good one). write_file_atomic writes a temporary file in the same folder,
+// flushes and closes it, then renames it over `path` (rename is atomic on POSIX within one filesystem).
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
@@ -10,11 +9,8 @@
 #include <string>
 #include <vector>
 
-#if defined(__unix__) || defined(__APPLE__)
-#include <unistd.h>
-#endif
-
 #include "../core/error.hpp"
+#include "binary_file.hpp"
 
 namespace gatedrccb::io {
 
@@ -42,30 +38,11 @@ inline bool file_exists(const std::string& path) {
   return true;
 }
 
-// Writes `size` bytes to `path` atomically (temporary file + rename).
+// Writes `size` bytes to `path` atomically (temporary file + rename; the one implementation is
+// detail::atomic_write in binary_file.hpp).
 inline void write_file_atomic(const std::string& path, const void* data, size_t size,
                               const char* op = "write_file_atomic") {
-  static std::atomic<uint64_t> counter{0};
-#if defined(__unix__) || defined(__APPLE__)
-  const long pid = long(::getpid());
-#else
-  const long pid = 0;
-#endif
-  const std::string tmp = path + ".tmp-" + std::to_string(pid) + "-" + std::to_string(counter.fetch_add(1));
-  std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) fail(op, path, ": cannot create temporary file ", tmp, " (", std::strerror(errno), ")");
-  const size_t n = size ? std::fwrite(data, 1, size, f) : 0;
-  const bool ok = n == size && std::fflush(f) == 0;
-  const bool closed = std::fclose(f) == 0;
-  if (!ok || !closed) {
-    std::remove(tmp.c_str());
-    fail(op, path, ": write failed (", std::strerror(errno), ")");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int e = errno;
-    std::remove(tmp.c_str());
-    fail(op, path, ": cannot rename temporary file into place (", std::strerror(e), ")");
-  }
+  detail::atomic_write(op, path, [&](std::FILE* f) { detail::write_all(f, data, size, op, path); });
 }
 
 inline void write_file_atomic(const std::string& path, const std::string& text, const char* op = "write_file_atomic") {
