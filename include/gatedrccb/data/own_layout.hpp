@@ -168,7 +168,13 @@ inline imaging::GatingConfig gating_from_json(const nlohmann::json& j, const std
     if (!c.is_array() || c.size() != 3) fail(op, path, ": gating.chebyshev must hold 3 rows of 7");
     for (size_t k = 0; k < 3; ++k) {
       if (!c[k].is_array() || c[k].size() != 7) fail(op, path, ": gating.chebyshev must hold 3 rows of 7");
-      for (size_t i = 0; i < 7; ++i) g.cheb[k][i] = c[k][i].get<double>();
+      for (size_t i = 0; i < 7; ++i) {
+        // get<double>() on a string throws nlohmann's type_error, not gatedrccb::Error (an input run through
+        // fuzz_calibration).
+        if (!c[k][i].is_number() || !std::isfinite(c[k][i].get<double>()))
+          fail(op, path, ": gating.chebyshev[", k, "][", i, "] is not a finite number");
+        g.cheb[k][i] = c[k][i].get<double>();
+      }
     }
     g.use_chebyshev = true;
   }
@@ -324,6 +330,7 @@ inline std::vector<SplitEntry> read_split(const std::string& root, const std::st
     SplitEntry e;
     const size_t sp = line.find(' ');
     e.id = line.substr(0, sp);
+    if (e.id.empty()) fail("read_split", path, ": line '", line, "' has no frame id");  // " day" (found by fuzz_splits)
     for (char c : e.id)
       if (c < '0' || c > '9') fail("read_split", path, ": bad frame id '", e.id, "'");
     if (sp != std::string::npos) {

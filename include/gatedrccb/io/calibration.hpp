@@ -92,10 +92,12 @@ inline nlohmann::json camera_info_to_json(const CameraInfo& c) {
 inline CameraInfo camera_info_from_json(const nlohmann::json& j, const std::string& path, const std::string& where) {
   if (!j.is_object()) fail("load_calibration", path, ": ", where, " must be an object");
   CameraInfo c;
-  c.width = int64_t(detail::get_num(j, "width", path, where));
-  c.height = int64_t(detail::get_num(j, "height", path, where));
-  if (c.width <= 0 || c.height <= 0 || c.width > (1 << 16) || c.height > (1 << 16))
-    fail("load_calibration", path, ": ", where, " has a bad image size ", c.width, "x", c.height);
+  // Range-check the doubles before converting: int64_t(1e300) is undefined (UBSan, an input run through
+  // fuzz_calibration).
+  const double w = detail::get_num(j, "width", path, where), h = detail::get_num(j, "height", path, where);
+  if (!(w >= 1 && h >= 1 && w <= (1 << 16) && h <= (1 << 16)))
+    fail("load_calibration", path, ": ", where, " has a bad image size ", w, "x", h);
+  c.width = int64_t(w), c.height = int64_t(h);
   c.K = detail::get_arr<9>(j, "K", path, where);
   c.R = detail::get_arr<9>(j, "R", path, where);
   c.P = detail::get_arr<12>(j, "P", path, where);
@@ -166,7 +168,19 @@ inline Calibration calibration_from_json(const nlohmann::json& j, const std::str
 // Parses a JSON file; throws "<op>: <path>: ..." on I/O or syntax errors.
 inline nlohmann::json load_json(const std::string& path, const char* op = "load_json") {
   const auto bytes = read_file_bytes(path, op);
-  nlohmann::json j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
+  // Nesting limit: nlohmann parses iteratively but copies and compares recursively, so "[[[[..." 30 000 deep
+  // overflowed the stack in load_calibration's copy of "extra" (an input run through fuzz_calibration). The callback drops
+  // everything below the limit, so no deep value is ever built.
+  constexpr int kMaxDepth = 64;
+  bool too_deep = false;
+  nlohmann::json j = nlohmann::json::parse(
+      bytes.begin(), bytes.end(),
+      [&](int depth, nlohmann::json::parse_event_t, nlohmann::json&) {
+        if (depth > kMaxDepth) too_deep = true;
+        return !too_deep;
+      },
+      false);
+  if (too_deep) fail(op, path, ": JSON nested deeper than ", kMaxDepth, " levels");
   if (j.is_discarded()) fail(op, path, ": not valid JSON (", bytes.size(), " bytes)");
   return j;
 }

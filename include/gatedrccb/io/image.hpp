@@ -23,6 +23,7 @@
 #include <stb_image.h>
 #include <stb_image_write.h>
 #include <tiffio.h>
+#include <zlib.h>
 
 #include "../core/tensor.hpp"
 #include "atomic_file.hpp"
@@ -94,6 +95,41 @@ inline void check_dims(const char* op, const std::string& path, int64_t w, int64
         kMaxImageSamples);
 }
 
+// The system's stb inflater reads zero bits past the end of the data, so a 22-byte IDAT that never ends its
+// deflate stream made it decode until it asked for 1 GiB (found by fuzz_image). Before stb runs, inflate the IDAT
+// chunks with zlib, discarding the output, and require the stream to end within the file and within what w×h×c
+// samples of at most 16 bits can occupy (×2 + 4 KiB for Adam7's extra filter bytes).
+inline void png_check_deflate(const std::vector<unsigned char>& b, const std::string& path, int64_t w, int64_t h,
+                              int64_t c, const char* op) {
+  const uint64_t cap = 2 * uint64_t(h) * uint64_t(2 * w * c + 1) + 4096;
+  z_stream zs{};
+  if (inflateInit(&zs) != Z_OK) fail(op, path, ": zlib initialisation failed");
+  struct End {
+    z_stream* z;
+    ~End() { inflateEnd(z); }
+  } end{&zs};
+  unsigned char sink[16384];
+  bool done = false;
+  for (size_t pos = 8; !done && pos + 8 <= b.size();) {
+    const uint64_t len = (uint64_t(b[pos]) << 24) | (uint64_t(b[pos + 1]) << 16) | (uint64_t(b[pos + 2]) << 8) | b[pos + 3];
+    if (len > b.size() - pos - 8) break;
+    if (std::memcmp(&b[pos + 4], "IDAT", 4) == 0) {
+      zs.next_in = const_cast<unsigned char*>(&b[pos + 8]);
+      zs.avail_in = uInt(len);
+      while (!done && zs.avail_in > 0) {
+        zs.next_out = sink, zs.avail_out = sizeof(sink);
+        const int r = inflate(&zs, Z_NO_FLUSH);
+        if (r == Z_STREAM_END) done = true;
+        else if (r != Z_OK && r != Z_BUF_ERROR) fail(op, path, ": corrupt PNG image data (zlib: ", zs.msg ? zs.msg : "error", ")");
+        if (zs.total_out > cap) fail(op, path, ": PNG image data inflates beyond ", cap, " bytes for ", w, "x", h, "x", c);
+        if (r == Z_BUF_ERROR && zs.avail_in > 0 && zs.avail_out > 0) break;
+      }
+    }
+    pos += 12 + len;
+  }
+  if (!done) fail(op, path, ": truncated or corrupt PNG image data (the deflate stream does not end)");
+}
+
 template <class T>
 Tensor<T> decode_stb(const std::vector<unsigned char>& bytes, const std::string& path) {
   const char* op = "load_image";
@@ -103,6 +139,7 @@ Tensor<T> decode_stb(const std::vector<unsigned char>& bytes, const std::string&
   if (!stbi_info_from_memory(bytes.data(), len, &w, &h, &c))
     fail(op, path, ": corrupt or unsupported image (", stbi_failure_reason(), ")");
   check_dims(op, path, w, h, c);
+  if (bytes[0] == 0x89) png_check_deflate(bytes, path, w, h, c, op);
   int w2 = 0, h2 = 0, c2 = 0;
   if (stbi_is_16_bit_from_memory(bytes.data(), len)) {
     stbi_us* px = stbi_load_16_from_memory(bytes.data(), len, &w2, &h2, &c2, 0);
