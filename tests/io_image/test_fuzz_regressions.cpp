@@ -90,3 +90,20 @@ TEST_CASE("fuzz regression: a PNG whose deflate stream never ends is refused bef
   CHECK(io::load_image<float>(p).shape() == Shape{1, 2, 3});
   std::remove(p.c_str());
 }
+
+TEST_CASE("fuzz regression: a TIFF header claiming 32768x4096 samples does not allocate them before decoding") {
+  // 130 bytes: an uncompressed 8-bit strip of 4 bytes for a 32768×4096 image; the reader allocated 512 MiB first.
+  const std::string tif(
+      "\x49\x49\x2a\x00\x0c\x00\x00\x00\x00\x00\x00\x00\x09\x00\x00\x01\x04\x00\x01\x00\x00\x00\x00\x80"
+      "\x00\x00\x01\x01\x04\x00\x01\x00\x00\x00\x00\x10\x00\x00\x02\x01\x03\x00\x01\x00\x00\x00\x08\x00"
+      "\x00\x00\x03\x01\x03\x00\x01\x00\x00\x00\x01\x00\x00\x00\x06\x01\x03\x00\x01\x00\x00\x00\x01\x00"
+      "\x00\x00\x11\x01\x04\x00\x01\x00\x00\x00\x08\x00\x00\x00\x15\x01\x03\x00\x01\x00\x00\x00\x01\x00"
+      "\x00\x00\x16\x01\x04\x00\x01\x00\x00\x00\x00\x10\x00\x00\x17\x01\x04\x00\x01\x00\x00\x00\x04\x00"
+      "\x00\x00\x00\x00\x00\x00",
+      126);
+  const std::string p = "/tmp/gatedrccb_fuzzreg_huge.tif";
+  write_bytes(p, tif);
+  CHECK_GR_ERROR(io::load_image<float>(p), "load_image:", "truncated TIFF at row 0");
+  CHECK_GR_ERROR(io::load_image<float>(p), "load_image:", "fuzzreg_huge.tif");
+  std::remove(p.c_str());
+}

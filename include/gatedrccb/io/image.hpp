@@ -207,20 +207,27 @@ Tensor<T> decode_tiff(const std::string& path) {
   const int64_t want = int64_t(w) * spp * (bps / 8);
   check(line >= want, op, path, ": inconsistent TIFF scanline size ", int64_t(line), " < ", want);
   std::vector<unsigned char> row(static_cast<size_t>(line));
+  // Rows are collected before the tensor is allocated: a 130-byte TIFF claiming 32768×4096 samples made the
+  // reader ask for 512 MiB up front (a hand-made input run through fuzz_image). The buffer now grows only with rows libtiff actually decoded.
+  std::vector<unsigned char> raw;
+  for (uint32_t y = 0; y < h; ++y) {
+    if (TIFFReadScanline(t, row.data(), y, 0) < 0) fail(op, path, ": corrupt or truncated TIFF at row ", y, " (", msg, ")");
+    raw.insert(raw.end(), row.begin(), row.begin() + want);
+  }
   Tensor<T> out = Tensor<T>::empty({int64_t(spp), int64_t(h), int64_t(w)});
   T* o = out.data();
   const int64_t hw = int64_t(h) * w;
   for (uint32_t y = 0; y < h; ++y) {
-    if (TIFFReadScanline(t, row.data(), y, 0) < 0) fail(op, path, ": corrupt or truncated TIFF at row ", y, " (", msg, ")");
+    const unsigned char* r = raw.data() + size_t(y) * size_t(want);
     for (uint32_t x = 0; x < w; ++x)
       for (uint16_t k = 0; k < spp; ++k) {
         const size_t i = size_t(x) * spp + k;
         double v;
         if (bps == 8) {
-          v = row[i];
+          v = r[i];
         } else {
           uint16_t s;
-          std::memcpy(&s, row.data() + 2 * i, 2);  // libtiff already swapped to host order
+          std::memcpy(&s, r + 2 * i, 2);  // libtiff already swapped to host order
           v = s;
         }
         o[k * hw + int64_t(y) * w + x] = T(v);
