@@ -6,6 +6,7 @@
 // with NaN in test builds (GATEDRCCB_POISON_EMPTY), so an element a kernel forgot to write fails too.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <initializer_list>
@@ -116,6 +117,23 @@ inline void check_all(const std::vector<Case>& cases) {
     CAPTURE(c.name);
     check_case(c);
   }
+}
+
+// Largest |a - b| over all elements (same element count required).
+inline double max_abs_diff(const TensorD& a, const TensorD& b) {
+  auto x = a.to_vector(), y = b.to_vector();
+  REQUIRE(x.size() == y.size());
+  double m = 0;
+  for (size_t i = 0; i < x.size(); ++i) m = std::max(m, std::abs(x[i] - y[i]));
+  return m;
+}
+
+// 0, 1, 2, ... in row-major order: values that make every element of a shape op's result identifiable.
+template <class T>
+Tensor<T> iota(const gatedrccb::Shape& s) {
+  std::vector<T> v(size_t(gatedrccb::shape_numel(s)));
+  for (size_t i = 0; i < v.size(); ++i) v[i] = T(i);
+  return Tensor<T>::from_vector(s, v);
 }
 
 // Random double tensor in [lo, hi).

@@ -21,13 +21,7 @@ using TD = Tensor<double>;
 using TF = Tensor<float>;
 
 namespace {
-double max_abs_diff(const TD& a, const TD& b) {
-  auto x = a.to_vector(), y = b.to_vector();
-  REQUIRE(x.size() == y.size());
-  double m = 0;
-  for (size_t i = 0; i < x.size(); ++i) m = std::max(m, std::abs(x[i] - y[i]));
-  return m;
-}
+using gradcheck::max_abs_diff;
 TD make_K(double fx, double fy, double cx, double cy, int64_t n = 1) {
   std::vector<double> v;
   for (int64_t i = 0; i < n; ++i) v.insert(v.end(), {fx, 0, cx, 0, fy, cy, 0, 0, 1});

@@ -20,13 +20,7 @@ using TD = Tensor<double>;
 using TF = Tensor<float>;
 
 namespace {
-double max_abs_diff(const TD& a, const TD& b) {
-  auto x = a.to_vector(), y = b.to_vector();
-  REQUIRE(x.size() == y.size());
-  double m = 0;
-  for (size_t i = 0; i < x.size(); ++i) m = std::max(m, std::abs(x[i] - y[i]));
-  return m;
-}
+using gradcheck::max_abs_diff;
 // Twists with rotation angles from 0 to near π, in many directions.
 TD sample_twists() {
   std::vector<double> v;

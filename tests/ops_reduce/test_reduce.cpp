@@ -17,16 +17,9 @@ namespace gr = gatedrccb;
 using TD = Tensor<double>;
 using TF = Tensor<float>;
 
-namespace {
-TF iota_f(const Shape& s) {
-  std::vector<float> v(size_t(gr::shape_numel(s)));
-  for (size_t i = 0; i < v.size(); ++i) v[i] = float(i);
-  return TF::from_vector(s, v);
-}
-}  // namespace
 
 TEST_CASE("full sum and mean return 0-dim tensors") {
-  TF x = iota_f({2, 3});  // 0..5
+  TF x = gradcheck::iota<float>({2, 3});  // 0..5
   TF s = gr::sum(x);
   CHECK(s.dim() == 0);
   CHECK(s.item() == 15.0f);
@@ -69,7 +62,7 @@ TEST_CASE("full sums are accurate and deterministic across block counts and thre
 }
 
 TEST_CASE("sum, mean, amax over dims with keepdim") {
-  TF x = iota_f({2, 3, 4});  // x[i][j][k] = 12 i + 4 j + k
+  TF x = gradcheck::iota<float>({2, 3, 4});  // x[i][j][k] = 12 i + 4 j + k
   TF s = gr::sum(x, 1);
   CHECK(s.shape() == Shape{2, 4});
   // sum_j (12 i + 4 j + k) = 36 i + 12 + 3 k
@@ -105,7 +98,7 @@ TEST_CASE("sum, mean, amax over dims with keepdim") {
 }
 
 TEST_CASE("reduction errors name the op and the shape") {
-  TF x = iota_f({2, 3});
+  TF x = gradcheck::iota<float>({2, 3});
   CHECK_GR_ERROR(gr::sum(x, std::vector<int64_t>{}), "sum:", "empty dims", "[2,3]");
   CHECK_GR_ERROR(gr::mean(x, std::vector<int64_t>{}), "mean:", "empty dims", "[2,3]");
   CHECK_GR_ERROR(gr::amax(x, std::vector<int64_t>{}), "amax:", "empty dims", "[2,3]");

@@ -13,16 +13,9 @@ namespace gr = gatedrccb;
 using TD = Tensor<double>;
 using TF = Tensor<float>;
 
-namespace {
-TF iota_f(const Shape& s) {
-  std::vector<float> v(size_t(gr::shape_numel(s)));
-  for (size_t i = 0; i < v.size(); ++i) v[i] = float(i);
-  return TF::from_vector(s, v);
-}
-}  // namespace
 
 TEST_CASE("reshape: views of contiguous data, -1 inferred, copies of non-contiguous data") {
-  TF x = iota_f({2, 3, 4});
+  TF x = gradcheck::iota<float>({2, 3, 4});
   TF r = gr::reshape(x, {4, -1});
   CHECK(r.shape() == Shape{4, 6});
   CHECK(r.shares_storage(x));
@@ -46,7 +39,7 @@ TEST_CASE("reshape: views of contiguous data, -1 inferred, copies of non-contigu
 }
 
 TEST_CASE("reshape and flatten errors name the op and the shapes") {
-  TF x = iota_f({2, 3, 4});
+  TF x = gradcheck::iota<float>({2, 3, 4});
   CHECK_GR_ERROR(gr::reshape(x, {5, 5}), "reshape:", "[5,5]", "[2,3,4]");
   CHECK_GR_ERROR(gr::reshape(x, {-1, -1}), "reshape:", "only one dim may be -1", "[2,3,4]");
   CHECK_GR_ERROR(gr::reshape(x, {5, -1}), "reshape:", "[5,-1]", "[2,3,4]");
@@ -57,7 +50,7 @@ TEST_CASE("reshape and flatten errors name the op and the shapes") {
 }
 
 TEST_CASE("flatten merges a dim range") {
-  TF x = iota_f({2, 3, 4, 5});
+  TF x = gradcheck::iota<float>({2, 3, 4, 5});
   CHECK(gr::flatten(x).shape() == Shape{120});
   CHECK(gr::flatten(x, 1).shape() == Shape{2, 60});
   CHECK(gr::flatten(x, 1, 2).shape() == Shape{2, 12, 5});
@@ -68,7 +61,7 @@ TEST_CASE("flatten merges a dim range") {
 }
 
 TEST_CASE("permute and transpose are views with permuted strides") {
-  TF x = iota_f({2, 3, 4});
+  TF x = gradcheck::iota<float>({2, 3, 4});
   TF p = gr::permute(x, {2, 0, 1});
   CHECK(p.shape() == Shape{4, 2, 3});
   CHECK(p.strides() == Shape{1, 12, 4});
@@ -92,7 +85,7 @@ TEST_CASE("permute and transpose are views with permuted strides") {
 }
 
 TEST_CASE("narrow is a view with an offset; bounds checked") {
-  TF x = iota_f({3, 4});
+  TF x = gradcheck::iota<float>({3, 4});
   TF n = gr::narrow(x, 1, 1, 2);
   CHECK(n.shape() == Shape{3, 2});
   CHECK(n.shares_storage(x));
@@ -128,7 +121,7 @@ TEST_CASE("expand: stride-0 views; incompatible shapes throw") {
 }
 
 TEST_CASE("unsqueeze and squeeze") {
-  TF x = iota_f({2, 3});
+  TF x = gradcheck::iota<float>({2, 3});
   CHECK(gr::unsqueeze(x, 0).shape() == Shape{1, 2, 3});
   CHECK(gr::unsqueeze(x, 2).shape() == Shape{2, 3, 1});
   CHECK(gr::unsqueeze(x, -1).shape() == Shape{2, 3, 1});
@@ -176,7 +169,7 @@ TEST_CASE("cat and stack: values, braced lists, errors") {
 }
 
 TEST_CASE("split and chunk return views of the pieces") {
-  TF x = iota_f({5, 2});
+  TF x = gradcheck::iota<float>({5, 2});
   auto p = gr::split(x, 2, 0);
   REQUIRE(p.size() == 3);
   CHECK(p[0].to_vector() == std::vector<float>{0, 1, 2, 3});
