@@ -278,3 +278,42 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
     }
   }
 }
+
+TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial sums)") {
+  // The weight gradient keeps one partial sum per block of (image, tile) items in a buffer reused across calls.
+  // 10 items make blocks of 2, i.e. 5 blocks: an earlier version still summed 8, three of them left over from the
+  // previous call (here a batch of 8 with the same weight shape).
+  auto naive_gw = [](const std::vector<float>& x, const std::vector<float>& gy, int64_t N, int64_t C, int64_t Co,
+                     int64_t H, int64_t W) {
+    std::vector<double> gw(size_t(Co * C * 9), 0.0);
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t o = 0; o < Co; ++o)
+        for (int64_t c = 0; c < C; ++c)
+          for (int64_t i = 0; i < 3; ++i)
+            for (int64_t j = 0; j < 3; ++j)
+              for (int64_t h = 0; h < H; ++h)
+                for (int64_t w = 0; w < W; ++w) {
+                  const int64_t ih = h - 1 + i, iw = w - 1 + j;
+                  if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
+                  gw[size_t(((o * C + c) * 3 + i) * 3 + j)] +=
+                      double(gy[size_t(((n * Co + o) * H + h) * W + w)]) * double(x[size_t(((n * C + c) * H + ih) * W + iw)]);
+                }
+    return gw;
+  };
+  for (int simd = 1; simd >= 0; --simd) {
+    CAPTURE(simd);
+    gatedrccb::detail::conv_avx512_enabled() = simd == 1;
+    gatedrccb::Generator g(21);
+    for (int64_t N : {8, 10}) {
+      TF x = TF::randn({N, 5, 6, 7}, g), w = TF::randn({4, 5, 3, 3}, g).requires_grad_();
+      TF y = gatedrccb::conv2d(x, w, {}, 1, 1);
+      TF gy = TF::randn(y.shape(), g);
+      y.backward(gy);
+      auto ref = naive_gw(x.to_vector(), gy.to_vector(), N, 5, 4, 6, 7);
+      auto got = w.grad().to_vector();
+      REQUIRE(got.size() == ref.size());
+      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(1e-4));
+    }
+  }
+  gatedrccb::detail::conv_avx512_enabled() = true;
+}

@@ -236,22 +236,6 @@ inline void pack_colsNR(const float* b, int64_t ldb, int64_t D, int64_t N, float
   }
 }
 
-// Packs the transpose of a row-major N × D matrix (ld) into 48-column panels [D][48]: panel p holds rows
-// p·48 .. of the stored matrix as its columns.
-inline void pack_rowsNR(const float* b, int64_t ldb, int64_t N, int64_t D, float* bp) {
-  const int64_t np = (N + kConvNR - 1) / kConvNR;
-  for (int64_t p = 0; p < np; ++p) {
-    float* dst = bp + p * D * kConvNR;
-    const int64_t n0 = p * kConvNR, nn = std::min(kConvNR, N - n0);
-    for (int64_t j = 0; j < nn; ++j) {
-      const float* src = b + (n0 + j) * ldb;
-      for (int64_t d = 0; d < D; ++d) dst[d * kConvNR + j] = src[d];
-    }
-    for (int64_t j = nn; j < kConvNR; ++j)
-      for (int64_t d = 0; d < D; ++d) dst[d * kConvNR + j] = 0.f;
-  }
-}
-
 inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias, float* y) {
   const Window2d& g = s.g;
   const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
@@ -314,14 +298,99 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
   });
 }
 
+// ---- fp32 weight gradient: dot products along the output positions ------------------------------------------
+// gW_g (Coutg × K) = Σ_l gY_g[:, l] · col_g[:, l]ᵀ reduces along l, which is the contiguous direction of both gY
+// and the im2col tile, so neither operand needs packing: a block of MB rows of gY and NB rows of col is read as
+// 16-lane vectors, MB·NB zmm accumulators each sum their lanes over the whole tile, and one fixed-order horizontal
+// sum per output ends the tile (the lane order depends only on the tile's size).
+
+// c[i·ldc + j] (+)= Σ_d a[i·lda + d] · b[j·ldb + d] for i < MB, j < NB, d < D.
+template <int MB, int NB>
+inline void dot_block(const float* a, int64_t lda, const float* b, int64_t ldb, int64_t D, float* c, int64_t ldc,
+                      bool accumulate) {
+  __m512 s[MB][NB];
+#pragma GCC unroll 4
+  for (int i = 0; i < MB; ++i)
+#pragma GCC unroll 6
+    for (int j = 0; j < NB; ++j) s[i][j] = _mm512_setzero_ps();
+  int64_t d = 0;
+  for (; d + 16 <= D; d += 16) {
+    __m512 av[MB];
+#pragma GCC unroll 4
+    for (int i = 0; i < MB; ++i) av[i] = _mm512_loadu_ps(a + i * lda + d);
+#pragma GCC unroll 6
+    for (int j = 0; j < NB; ++j) {
+      __m512 bv = _mm512_loadu_ps(b + j * ldb + d);
+      asm("" : "+v"(bv));  // one load into a register, not MB memory operands of the FMAs (load-port bound)
+#pragma GCC unroll 4
+      for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
+    }
+  }
+  if (d < D) {
+    const __mmask16 m = __mmask16((1u << (D - d)) - 1);
+    __m512 av[MB];
+#pragma GCC unroll 4
+    for (int i = 0; i < MB; ++i) av[i] = _mm512_maskz_loadu_ps(m, a + i * lda + d);
+#pragma GCC unroll 6
+    for (int j = 0; j < NB; ++j) {
+      const __m512 bv = _mm512_maskz_loadu_ps(m, b + j * ldb + d);
+#pragma GCC unroll 4
+      for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
+    }
+  }
+#pragma GCC unroll 4
+  for (int i = 0; i < MB; ++i)
+#pragma GCC unroll 6
+    for (int j = 0; j < NB; ++j) {
+      const float v = _mm512_reduce_add_ps(s[i][j]);
+      c[i * ldc + j] = accumulate ? c[i * ldc + j] + v : v;
+    }
+}
+
+using DotBlockFn = void (*)(const float*, int64_t, const float*, int64_t, int64_t, float*, int64_t, bool);
+template <int MB>
+inline DotBlockFn dot_block_for(int64_t nb) {
+  switch (nb) {
+    case 1: return dot_block<MB, 1>;
+    case 2: return dot_block<MB, 2>;
+    case 3: return dot_block<MB, 3>;
+    case 4: return dot_block<MB, 4>;
+    case 5: return dot_block<MB, 5>;
+    default: return dot_block<MB, 6>;
+  }
+}
+inline DotBlockFn dot_block_for(int64_t mb, int64_t nb) {
+  switch (mb) {
+    case 1: return dot_block_for<1>(nb);
+    case 2: return dot_block_for<2>(nb);
+    case 3: return dot_block_for<3>(nb);
+    default: return dot_block_for<4>(nb);
+  }
+}
+
+// C (M × N, ld ldc) (+)= A (M × D, ld lda) · B (N × D, ld ldb)ᵀ: blocks of 6 rows of B (kept in L1) outer, blocks of
+// 4 rows of A inner.
+inline void gemm_nt_dot_avx512(int64_t M, int64_t N, int64_t D, const float* a, int64_t lda, const float* b,
+                               int64_t ldb, float* c, int64_t ldc, bool accumulate) {
+  constexpr int64_t MB = 4, NB = 6;
+  for (int64_t j = 0; j < N; j += NB) {
+    const int64_t nb = std::min(NB, N - j);
+    for (int64_t i = 0; i < M; i += MB) {
+      const int64_t mb = std::min(MB, M - i);
+      dot_block_for(mb, nb)(a + i * lda, lda, b + j * ldb, ldb, D, c + i * ldc + j, ldc, accumulate);
+    }
+  }
+}
+
 // Weight gradient (see conv_backward_weight_gemm): per block of (image, tile) items, partial gW_g (Coutg × K) +=
-// gY_g[:, tile] · col_g[:, tile]ᵀ; partials summed in block order.
+// gY_g[:, tile] · col_g[:, tile]ᵀ by gemm_nt_dot_avx512 (pointwise: the input planes are col); partials summed in
+// block order.
 inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
   const Window2d& g = s.g;
   const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
   const int64_t items = s.N * nt;
-  const int64_t nblk = std::min<int64_t>(items, 8);
-  const int64_t per = (items + nblk - 1) / nblk;
+  const int64_t per = (items + 7) / 8;
+  const int64_t nblk = (items + per - 1) / per;  // every block has at least one item
   const int64_t wsize = s.Cout * K;
   thread_local std::vector<float> partial_buf;
   if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
@@ -333,15 +402,20 @@ inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, cons
       for (int64_t it = it0; it < it1; ++it) {
         const int64_t n = it / nt, ti = it % nt;
         const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
-        float* col = conv_scratch<float>(size_t(s.C * g.taps() * t), 1);
-        im2col_tile(x + n * s.C * HW, s.C, g, l0, l0 + t, col, t);
-        float* ap = conv_scratch<float>(size_t((s.Coutg + kConvMR) * t), 2);
-        float* bp = conv_scratch<float>(size_t((K + kConvNR) * t), 0);
-        for (int64_t grp = 0; grp < G; ++grp) {
-          pack_rows8(gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, s.Coutg, t, ap);
-          pack_rowsNR(col + grp * K * t, t, K, t, bp);
-          gemm_packed_avx512(s.Coutg, K, t, ap, bp, acc + grp * s.Coutg * K, K, it != it0);
+        const float* col;
+        int64_t ldb;
+        if (s.pointwise) {
+          col = x + n * s.C * HW + l0;
+          ldb = L;
+        } else {
+          float* buf = conv_scratch<float>(size_t(s.C * g.taps() * t), 1);
+          im2col_tile(x + n * s.C * HW, s.C, g, l0, l0 + t, buf, t);
+          col = buf;
+          ldb = t;
         }
+        for (int64_t grp = 0; grp < G; ++grp)
+          gemm_nt_dot_avx512(s.Coutg, K, t, gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, col + grp * K * ldb, ldb,
+                             acc + grp * s.Coutg * K, K, it != it0);
       }
     }
   });
@@ -538,8 +612,8 @@ void conv_backward_weight_gemm(const ConvSpec& s, const T* gy, const T* x, T* gw
   const Window2d& g = s.g;
   const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles;
   const int64_t items = s.N * nt;
-  const int64_t nblk = std::min<int64_t>(items, 8);
-  const int64_t per = (items + nblk - 1) / nblk;
+  const int64_t per = (items + 7) / 8;
+  const int64_t nblk = (items + per - 1) / per;  // every block has at least one item (an empty one left stale sums)
   const int64_t wsize = s.Cout * s.K;
   // The calling thread's buffer, kept between calls: fresh pages cost more than the sums on this machine.
   thread_local std::vector<T> partial_buf;
