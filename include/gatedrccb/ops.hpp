@@ -7,6 +7,7 @@
 #include "ops/conv2d.hpp"
 #include "ops/convex_upsample.hpp"
 #include "ops/correlation.hpp"
+#include "ops/correlation_kernels.hpp"
 #include "ops/correlation_reference.hpp"
 #include "ops/creation.hpp"
 #include "ops/dropout.hpp"

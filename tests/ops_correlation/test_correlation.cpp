@@ -80,6 +80,56 @@ TEST_CASE("group_correlation agrees with the direct oracle (double 1e-13, float 
   }
 }
 
+// The kernels keep whole 512-bit vectors of a group's channels in accumulators and sum the ragged rest in scalar:
+// group sizes of whole vectors, of vectors plus a tail, and below one vector, for float (16 lanes) and double (8).
+TEST_CASE("group_correlation: whole-vector groups, vectors plus a tail, more outputs than one reduction batch") {
+  struct Big {
+    int64_t C, groups;
+    CorrelationWindow w;
+  };
+  uint64_t seed = 900;
+  for (const Big& b : {Big{64, 2, {1, 9, 1}}, Big{76, 2, {3, 3, 1}}, Big{40, 4, {3, 5, 1}}, Big{48, 1, {1, 5, 1}}}) {
+    for (auto mode : {CorrelationMode::Sample, CorrelationMode::WarpThenShift}) {
+      const bool s = mode == CorrelationMode::Sample;
+      const int64_t N = 1, H = 3, W = 18, K = b.w.rows * b.w.cols, Hr = s ? 4 : H, Wr = s ? 17 : W;
+      CAPTURE(b.C);
+      CAPTURE(b.groups);
+      CAPTURE(K);
+      CAPTURE(s);
+      TD l = gradcheck::uniform({N, b.C, H, W}, ++seed), r = gradcheck::uniform({N, b.C, Hr, Wr}, ++seed);
+      TD f = gradcheck::uniform({N, 2, H, W}, ++seed, -3, 3);
+      TD o = s ? gradcheck::uniform({N, 2 * K, H, W}, ++seed, -1, 1) : TD();
+      TD want = oracle::correlation(l, r, f, o, b.w, b.groups, mode);
+      CHECK(oracle::rel_err(gatedrccb::group_correlation(l, r, f, o, b.w, b.groups, mode), want) < 1e-13);
+      CHECK(oracle::rel_err(gatedrccb::group_correlation(cast<float>(l), cast<float>(r), cast<float>(f),
+                                                         cast<float>(o), b.w, b.groups, mode),
+                            want) < 1e-5);
+      // Gradients of every input against the composed reference (double), and float against double.
+      TD cot = gradcheck::uniform({N, b.groups * K, H, W}, ++seed);
+      auto grads = [&](auto proto, bool fused) {
+        using T = typename decltype(proto)::value_type;
+        std::vector<Tensor<T>> xs;
+        for (const TD& t : {l, r, f, o}) xs.push_back(t.defined() ? cast<T>(t).requires_grad_(true) : Tensor<T>());
+        Tensor<T> y = fused ? gatedrccb::group_correlation(xs[0], xs[1], xs[2], xs[3], b.w, b.groups, mode)
+                            : gatedrccb::group_correlation_reference(xs[0], xs[1], xs[2], xs[3], b.w, b.groups, mode);
+        y.backward(cast<T>(cot));
+        std::vector<Tensor<T>> g;
+        for (auto& x : xs)
+          if (x.defined()) g.push_back(x.grad());
+        return g;
+      };
+      auto gd = grads(TD(), true), gr = grads(TD(), false);
+      auto gf = grads(Tensor<float>(), true);
+      REQUIRE(gd.size() == gr.size());
+      for (size_t i = 0; i < gd.size(); ++i) {
+        CAPTURE(i);
+        CHECK(oracle::rel_err(gd[i], gr[i]) < 1e-12);
+        CHECK(oracle::rel_err(gf[i], gr[i]) < 2e-5);
+      }
+    }
+  }
+}
+
 TEST_CASE("group_correlation equals the composed reference: 1e-12 relative, and exactly on integers") {
   const int64_t N = 2, C = 8;
   uint64_t seed = 300;

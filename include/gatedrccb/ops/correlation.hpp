@@ -10,7 +10,8 @@
 //                  on w (the 1/4-level "iterative" mode; offsets must be undefined; H_r×W_r = H×W).
 //
 // Memory layout (chosen by measurement: bench_correlation --layout; figures in bench/README.md). The kernels work
-// on a channels-last (N×P×C) copy of right, and on left transposed one row at a time into a block-local buffer.
+// on a channels-last (N×P×C) copy of right; left is transposed one row at a time into a block-local buffer when
+// nothing is recorded, and copied channels-last in full when recording (the backward reads it at every pixel).
 // In NCHW every bilinear tap of one pixel is C loads H·W elements apart; the best NCHW variant (taps precomputed
 // per row and candidate, channel-outer loop over planes) measured 2.4× slower than this whole channels-last path
 // (C = 256, 96×128, 4 groups, 1×9 with offsets, 1 thread: 57 vs 24 ms CPU). Channels-last makes each tap one
@@ -18,17 +19,22 @@
 //   out = (1/C_g) Σ_{c∈g} L[p,c] · (Σ_j w_j R[tap_j, c]),
 // with the left vector hot in L1 and consecutive pixels reusing the same right rows from L2. The transpose of
 // right costs one pass over it (~2.5 ms here at C = 256, 96×128), less than the strided gathers it removes.
-// The flow/offset gradients come from the same pass with the weight derivatives (dw_j/dq) in place of w_j.
+// The channel loops keep one vector accumulator per (candidate, group) and reduce all G·K of a pixel together
+// (correlation_kernels.hpp). The backward's left/flow/offset pass computes the four tap dot products
+// D_j = L[p]·R[tap_j] per (candidate, group), from which d out/d q = Σ_j (dw_j/dq)·D_j / C_g, and adds
+// (dL/dout / C_g)·Σ_j w_j R[tap_j] to the left gradient in the same sweep.
 //
 // Determinism: every output and every left/flow/offset gradient is written by the one block that owns its pixel.
 // The right gradient is a scatter (many (pixel, candidate, tap) hit one right pixel); it is done as a gather:
-// the taps are bucketed by their target right pixel with a counting sort in sample order, and each right pixel
-// then sums its bucket in that fixed order. No atomics; bitwise identical for any thread count.
+// the taps are bucketed by their target right pixel with a stable counting sort (parallel over fixed blocks of
+// samples), and each right pixel then sums its bucket in that fixed order. No atomics; bitwise identical for any
+// thread count.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <vector>
 
+#include "correlation_kernels.hpp"
 #include "grid_sample.hpp"
 #include "kernels.hpp"
 
@@ -41,266 +47,156 @@ enum class CorrelationMode { Sample, WarpThenShift };
 
 namespace detail {
 
-template <class T>
-constexpr int kCorrLanes = int(64 / sizeof(T));  // one 512-bit vector
-
-// N×C×P -> N×P×C, tiled so that both sides stream.
-template <class T>
-void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
-  constexpr int64_t TP = 64;
-  const int64_t pb = (P + TP - 1) / TP;
-  parallel_for(0, N * pb, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t b0, int64_t b1) {
-    for (int64_t b = b0; b < b1; ++b) {
-      const int64_t n = b / pb, p0 = (b % pb) * TP, p1 = std::min(P, p0 + TP);
-      const T* s = src + n * C * P;
-      T* d = dst + n * P * C;
-      for (int64_t c0 = 0; c0 < C; c0 += 16) {
-        const int64_t c1 = std::min(C, c0 + 16);
-        for (int64_t p = p0; p < p1; ++p)
-          for (int64_t c = c0; c < c1; ++c) d[p * C + c] = s[c * P + p];
-      }
-    }
-  });
-}
-// The dot-product kernels below use GCC/Clang vector extensions (one 512-bit vector of lanes, lowered to
-// whatever the target has): GCC 12 did not vectorise the plain lane-array form of dot4 (-fopt-info-vec), and the
-// explicit vectors make the kernel independent of that. Vectors are only passed by reference (no -Wpsabi ABI
-// notes). Other compilers take the scalar lane-array path, with the same summation order.
-#if defined(__GNUC__) || defined(__clang__)
-#define GATEDRCCB_CORR_VEC 1
-template <class T>
-struct CorrVec;
-template <>
-struct CorrVec<float> {
-  typedef float type __attribute__((vector_size(64)));
-};
-template <>
-struct CorrVec<double> {
-  typedef double type __attribute__((vector_size(64)));
-};
-template <class T>
-using corr_vec_t = typename CorrVec<T>::type;
-template <class T>
-inline void vload(corr_vec_t<T>& v, const T* p) {
-  std::memcpy(&v, p, sizeof v);
-}
-template <class T>
-inline void vadd_to(T* p, const corr_vec_t<T>& v) {
-  corr_vec_t<T> o;
-  std::memcpy(&o, p, sizeof o);
-  o += v;
-  std::memcpy(p, &o, sizeof o);
-}
-template <class T>
-inline T vsum(const corr_vec_t<T>& v) {
-  T t[kCorrLanes<T>];
-  std::memcpy(t, &v, sizeof t);
-  T s = T(0);
-  for (int l = 0; l < kCorrLanes<T>; ++l) s += t[l];
-  return s;
-}
-#else
-#define GATEDRCCB_CORR_VEC 0
-#endif
-
-template <class T>
-inline T lane_sum(const T* acc) {
-  T s = T(0);
-  for (int l = 0; l < kCorrLanes<T>; ++l) s += acc[l];
-  return s;
-}
-
-// D[j] = Σ_{c<n} a[c]·b_j[c], j = 0..3 (fixed lane-blocked order).
-template <class T>
-inline void dot4(const T* a, const T* const* b, int64_t n, T* D) {
-  constexpr int L = kCorrLanes<T>;
-  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
-  int64_t c = 0;
-#if GATEDRCCB_CORR_VEC
-  using V = corr_vec_t<T>;
-  V acc0 = {}, acc1 = {}, acc2 = {}, acc3 = {}, av, r;
-  for (; c + L <= n; c += L) {
-    vload(av, a + c);
-    vload(r, b0 + c), acc0 += av * r;
-    vload(r, b1 + c), acc1 += av * r;
-    vload(r, b2 + c), acc2 += av * r;
-    vload(r, b3 + c), acc3 += av * r;
-  }
-  D[0] = vsum<T>(acc0), D[1] = vsum<T>(acc1), D[2] = vsum<T>(acc2), D[3] = vsum<T>(acc3);
-#else
-  T acc0[L] = {}, acc1[L] = {}, acc2[L] = {}, acc3[L] = {};
-  for (; c + L <= n; c += L)
-    for (int l = 0; l < L; ++l) {
-      const T av = a[c + l];
-      acc0[l] += av * b0[c + l];
-      acc1[l] += av * b1[c + l];
-      acc2[l] += av * b2[c + l];
-      acc3[l] += av * b3[c + l];
-    }
-  D[0] = lane_sum(acc0), D[1] = lane_sum(acc1), D[2] = lane_sum(acc2), D[3] = lane_sum(acc3);
-#endif
-  for (; c < n; ++c) {
-    D[0] += a[c] * b0[c], D[1] += a[c] * b1[c], D[2] += a[c] * b2[c], D[3] += a[c] * b3[c];
-  }
-}
-
-template <class T>
-inline T dot1(const T* a, const T* b, int64_t n) {
-  constexpr int L = kCorrLanes<T>;
-  int64_t c = 0;
-#if GATEDRCCB_CORR_VEC
-  using V = corr_vec_t<T>;
-  V acc = {}, av, r;
-  for (; c + L <= n; c += L) {
-    vload(av, a + c), vload(r, b + c);
-    acc += av * r;
-  }
-  T s = vsum<T>(acc);
-#else
-  T acc[L] = {};
-  for (; c + L <= n; c += L)
-    for (int l = 0; l < L; ++l) acc[l] += a[c + l] * b[c + l];
-  T s = lane_sum(acc);
-#endif
-  for (; c < n; ++c) s += a[c] * b[c];
-  return s;
-}
-
-// Σ_{c<n} a[c] · (Σ_j w_j b_j[c]): a bilinear sample of four tap vectors, dotted with a. Interpolating first
-// keeps one accumulator and one horizontal sum per call (the sum of four separate dot products cost more than the
-// products themselves at C_g = 64).
-template <class T>
-inline T interp_dot(const T* a, const T* const* b, const T* w, int64_t n) {
-  constexpr int L = kCorrLanes<T>;
-  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
-  const T w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3];
-  int64_t c = 0;
-#if GATEDRCCB_CORR_VEC
-  using V = corr_vec_t<T>;
-  V acc = {}, av, r0, r1, r2, r3;
-  for (; c + L <= n; c += L) {
-    vload(av, a + c), vload(r0, b0 + c), vload(r1, b1 + c), vload(r2, b2 + c), vload(r3, b3 + c);
-    acc += av * (w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3);
-  }
-  T s = vsum<T>(acc);
-#else
-  T acc[L] = {};
-  for (; c + L <= n; c += L)
-    for (int l = 0; l < L; ++l)
-      acc[l] += a[c + l] * (w0 * b0[c + l] + w1 * b1[c + l] + w2 * b2[c + l] + w3 * b3[c + l]);
-  T s = lane_sum(acc);
-#endif
-  for (; c < n; ++c) s += a[c] * (w0 * b0[c] + w1 * b1[c] + w2 * b2[c] + w3 * b3[c]);
-  return s;
-}
-
-// The backward's per-(pixel, candidate, group) work in one pass over the channels:
-//   gx = Σ_c a[c] · Σ_j dwx_j b_j[c],  gy = Σ_c a[c] · Σ_j dwy_j b_j[c]   (d out / d q, before the scale)
-//   out[c] += s · Σ_j w_j b_j[c]                                          (the left gradient)
-template <class T>
-inline void interp_grad(const T* a, const T* const* b, const T* w, const T* dwx, const T* dwy, T s, int64_t n, T& gx,
-                        T& gy, T* out) {
-  constexpr int L = kCorrLanes<T>;
-  const T *b0 = b[0], *b1 = b[1], *b2 = b[2], *b3 = b[3];
-  const T w0 = w[0] * s, w1 = w[1] * s, w2 = w[2] * s, w3 = w[3] * s;
-  const T x0 = dwx[0], x1 = dwx[1], x2 = dwx[2], x3 = dwx[3], y0 = dwy[0], y1 = dwy[1], y2 = dwy[2], y3 = dwy[3];
-  int64_t c = 0;
-#if GATEDRCCB_CORR_VEC
-  using V = corr_vec_t<T>;
-  V ax = {}, ay = {}, av, r0, r1, r2, r3;
-  for (; c + L <= n; c += L) {
-    vload(av, a + c), vload(r0, b0 + c), vload(r1, b1 + c), vload(r2, b2 + c), vload(r3, b3 + c);
-    ax += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
-    ay += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
-    const V g = w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
-    vadd_to<T>(out + c, g);
-  }
-  gx = vsum<T>(ax), gy = vsum<T>(ay);
-#else
-  T ax[L] = {}, ay[L] = {};
-  for (; c + L <= n; c += L)
-    for (int l = 0; l < L; ++l) {
-      const T av = a[c + l], r0 = b0[c + l], r1 = b1[c + l], r2 = b2[c + l], r3 = b3[c + l];
-      ax[l] += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
-      ay[l] += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
-      out[c + l] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
-    }
-  gx = lane_sum(ax), gy = lane_sum(ay);
-#endif
-  for (; c < n; ++c) {
-    const T av = a[c], r0 = b0[c], r1 = b1[c], r2 = b2[c], r3 = b3[c];
-    gx += av * (x0 * r0 + x1 * r1 + x2 * r2 + x3 * r3);
-    gy += av * (y0 * r0 + y1 * r1 + y2 * r2 + y3 * r3);
-    out[c] += w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3;
-  }
-}
-
 // Per-thread scratch that survives calls. Fresh multi-megabyte buffers cost more in page faults than the
 // kernels themselves here (measured ~1600 faults, about half the forward time, at C = 256, 96×128), so
-// temporaries live in these; every use overwrites what it reads. Slots: T 0-1 forward maps, 2-4 and 8 block rows,
-// 5-7 backward maps; int64 0-3 the gather's bucket arrays.
+// temporaries live in these; every use overwrites what it reads. Slots (per element type): 0-1 forward maps,
+// 2-4 and 8 block rows, 5-7 and 9 backward maps, 10-12 per-pixel values; int64 0-2 the gather's arrays.
 template <class V>
 inline V* corr_scratch(int slot, size_t n) {
-  thread_local std::vector<V> bufs[10];
+  thread_local std::vector<V> bufs[16];
   std::vector<V>& b = bufs[slot];
   if (b.size() < n) b.resize(n);
   return b.data();
 }
 
-// Row y of image n of an N×C×H×W array, as a W×C channels-last row (and back).
+// Σ_{c<n} a[c] · (Σ_j w_j b_j[c]) over the first nv·L channels, as one vector of lane partial sums: a bilinear
+// sample of four tap vectors, dotted with a. Interpolating first keeps one accumulator per (candidate, group)
+// instead of four.
 template <class T>
-void load_row_cl(const T* src, T* buf, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
-  const T* s = src + n * C * H * W + y * W;
-  for (int64_t c0 = 0; c0 < C; c0 += 16) {
-    const int64_t c1 = std::min(C, c0 + 16);
-    for (int64_t x = 0; x < W; ++x)
-      for (int64_t c = c0; c < c1; ++c) buf[x * C + c] = s[c * H * W + x];
+inline Lanes<T> interp_dot(const T* a, const T* const* b, const T* w, int64_t nv) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> acc = Lanes<T>::zero();
+  for (int64_t v = 0; v < nv; ++v) {
+    const int64_t c = v * L;
+    const Lanes<T> i = (w[0] * Lanes<T>::load(b[0] + c) + w[1] * Lanes<T>::load(b[1] + c)) +
+                       (w[2] * Lanes<T>::load(b[2] + c) + w[3] * Lanes<T>::load(b[3] + c));
+    acc += Lanes<T>::load(a + c) * i;
   }
+  return acc;
 }
+// The same over channels [c0, n), scalar (the ragged tail of a group).
 template <class T>
-void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
-  T* d = dst + n * C * H * W + y * W;
-  for (int64_t c = 0; c < C; ++c)
-    for (int64_t x = 0; x < W; ++x) d[c * H * W + x] = buf[x * C + c];
+inline T interp_dot_tail(const T* a, const T* const* b, const T* w, int64_t c0, int64_t n) {
+  T s = T(0);
+  for (int64_t c = c0; c < n; ++c) s += a[c] * (w[0] * b[0][c] + w[1] * b[1][c] + w[2] * b[2][c] + w[3] * b[3][c]);
+  return s;
+}
+
+// The backward's work for one (pixel, candidate, group) in one pass over the channels:
+//   D_j += a[c] · b_j[c]                 (the four tap dot products; d out / d q follows from them and dw_j/dq)
+//   out[c] += Σ_j s_j b_j[c]             (the left gradient, s_j = w_j · dL/dout / C_g)
+// D: four vectors of lane partials (first nv·L channels); the tail from c = nv·L goes to Dt[4] in scalar.
+template <class T, bool WithD, bool WithOut>
+inline void interp_grad(const T* a, const T* const* b, const T* s, int64_t nv, int64_t n, Lanes<T>* D, T* Dt, T* out) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> d0 = Lanes<T>::zero(), d1 = d0, d2 = d0, d3 = d0;
+  for (int64_t v = 0; v < nv; ++v) {
+    const int64_t c = v * L;
+    const Lanes<T> r0 = Lanes<T>::load(b[0] + c), r1 = Lanes<T>::load(b[1] + c), r2 = Lanes<T>::load(b[2] + c),
+                   r3 = Lanes<T>::load(b[3] + c);
+    if (WithD) {
+      const Lanes<T> av = Lanes<T>::load(a + c);
+      d0 += av * r0, d1 += av * r1, d2 += av * r2, d3 += av * r3;
+    }
+    if (WithOut) (Lanes<T>::load(out + c) + (s[0] * r0 + s[1] * r1 + s[2] * r2 + s[3] * r3)).store(out + c);
+  }
+  if (WithD) D[0] = d0, D[1] = d1, D[2] = d2, D[3] = d3;
+  T t0 = T(0), t1 = T(0), t2 = T(0), t3 = T(0);
+  for (int64_t c = nv * L; c < n; ++c) {
+    if (WithD) t0 += a[c] * b[0][c], t1 += a[c] * b[1][c], t2 += a[c] * b[2][c], t3 += a[c] * b[3][c];
+    if (WithOut) out[c] += s[0] * b[0][c] + s[1] * b[1][c] + s[2] * b[2][c] + s[3] * b[3][c];
+  }
+  Dt[0] = t0, Dt[1] = t1, Dt[2] = t2, Dt[3] = t3;
 }
 
 // Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto the pixels of an N×C×H×W
 // result dst (NCHW). taps(s, tgt[4], w[4]) gives a sample's target pixels n·H·W + y·W + x (-1: none) and weights;
-// add(row_cl, s, w) adds sample s's contribution with weight w to one channels-last pixel row of C values. Each
-// target pixel sums its taps in increasing (sample, tap) order whatever the thread count; each block owns whole
-// rows of dst, accumulates them channels-last in a local buffer and writes them transposed.
-template <class T, class Taps, class Add>
-void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t H, int64_t W, T* dst, const Taps& taps, const Add& add) {
-  const int64_t E = 4 * S, targets = N * H * W;
-  int64_t* tgt = corr_scratch<int64_t>(0, size_t(E));
-  T* wt = corr_scratch<T>(7, size_t(E));
-  parallel_for(0, S, 4096, [&](int64_t a, int64_t b) {
-    for (int64_t s = a; s < b; ++s) taps(s, tgt + 4 * s, wt + 4 * s);
+// entry(s, coef[G]) its source row in `src` (channels-last rows of C values) and one coefficient per channel
+// group (G groups of C/G channels). Then
+//   dst[n, c, q] = Σ_{taps e of all samples onto q, increasing (sample, tap)} w_e · coef_{s(e)}[g(c)] · src[s(e)][c].
+// The taps are bucketed by target with a stable counting sort, itself parallel over fixed blocks of samples
+// (per-block counts, then per-block offsets in block order), so the order in every bucket is the same for any
+// thread count; then each block of dst rows sums its buckets into a channels-last row (register accumulators over
+// up to four vectors of channels) and writes it transposed.
+template <class T, class Taps, class Entry>
+void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t G, int64_t H, int64_t W, const T* src, T* dst,
+                    const Taps& taps, const Entry& entry) {
+  constexpr int L = Lanes<T>::L;
+  const int64_t targets = N * H * W, Cg = C / G;
+  const int64_t grain = std::max<int64_t>(8192, (S + 15) / 16), nb = num_blocks(0, S, grain);
+  int64_t* tgt = corr_scratch<int64_t>(0, size_t(4 * S));
+  T* wt = corr_scratch<T>(7, size_t(4 * S));
+  int64_t* cnt = corr_scratch<int64_t>(1, size_t(nb * targets + targets + 1));
+  int64_t* start = cnt + nb * targets;  // targets + 1 bucket starts
+  parallel_for(0, nb, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) {
+      int64_t* c = cnt + b * targets;
+      std::fill_n(c, targets, int64_t(0));
+      for (int64_t s = b * grain; s < std::min(S, (b + 1) * grain); ++s) {
+        taps(s, tgt + 4 * s, wt + 4 * s);
+        for (int j = 0; j < 4; ++j)
+          if (tgt[4 * s + j] >= 0) ++c[tgt[4 * s + j]];
+      }
+    }
   });
-  // Counting sort of the taps by target, stable in tap order.
-  int64_t* start = corr_scratch<int64_t>(1, size_t(targets + 1));
-  std::fill_n(start, targets + 1, int64_t(0));
-  for (int64_t e = 0; e < E; ++e)
-    if (tgt[size_t(e)] >= 0) ++start[size_t(tgt[size_t(e)] + 1)];
-  for (int64_t t = 0; t < targets; ++t) start[size_t(t + 1)] += start[size_t(t)];
-  int64_t* order = corr_scratch<int64_t>(2, size_t(start[size_t(targets)]));
-  {
-    int64_t* pos = corr_scratch<int64_t>(3, size_t(targets));
-    std::copy_n(start, targets, pos);
-    for (int64_t e = 0; e < E; ++e) {
-      const int64_t t = tgt[size_t(e)];
-      if (t >= 0) order[size_t(pos[size_t(t)]++)] = e;
+  // Bucket starts, and each block's first slot in every bucket (cnt becomes offsets).
+  int64_t total = 0;
+  for (int64_t t = 0; t < targets; ++t) {
+    start[t] = total;
+    for (int64_t b = 0; b < nb; ++b) {
+      const int64_t k = cnt[b * targets + t];
+      cnt[b * targets + t] = total;
+      total += k;
     }
   }
+  start[targets] = total;
+  int64_t* from = corr_scratch<int64_t>(2, size_t(total));
+  T* coef = corr_scratch<T>(9, size_t(total * G));
+  parallel_for(0, nb, 1, [&](int64_t b0, int64_t b1) {
+    T* cs = corr_scratch<T>(10, size_t(G));
+    for (int64_t b = b0; b < b1; ++b) {
+      int64_t* off = cnt + b * targets;
+      for (int64_t s = b * grain; s < std::min(S, (b + 1) * grain); ++s) {
+        const int64_t row = entry(s, cs);
+        for (int j = 0; j < 4; ++j) {
+          const int64_t t = tgt[4 * s + j];
+          if (t < 0) continue;
+          const int64_t i = off[t]++;
+          from[i] = row;
+          for (int64_t g = 0; g < G; ++g) coef[i * G + g] = wt[4 * s + j] * cs[g];
+        }
+      }
+    }
+  });
   parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
     T* buf = corr_scratch<T>(8, size_t(W * C));
     for (int64_t r = r0; r < r1; ++r) {
-      std::fill_n(buf, W * C, T(0));
       for (int64_t x = 0; x < W; ++x) {
-        const int64_t t = r * W + x;
-        for (int64_t i = start[size_t(t)]; i < start[size_t(t + 1)]; ++i) {
-          const int64_t e = order[size_t(i)];
-          add(buf + x * C, e / 4, wt[size_t(e)]);
+        const int64_t t = r * W + x, i0 = start[t], i1 = start[t + 1];
+        T* out = buf + x * C;
+        for (int64_t g = 0; g < G; ++g) {
+          int64_t c = g * Cg;
+          const int64_t ce = c + Cg;
+          for (; c + 4 * L <= ce; c += 4 * L) {
+            Lanes<T> a0 = Lanes<T>::zero(), a1 = a0, a2 = a0, a3 = a0;
+            for (int64_t i = i0; i < i1; ++i) {
+              const T a = coef[i * G + g];
+              const T* sp = src + from[i] * C + c;
+              a0 += a * Lanes<T>::load(sp), a1 += a * Lanes<T>::load(sp + L);
+              a2 += a * Lanes<T>::load(sp + 2 * L), a3 += a * Lanes<T>::load(sp + 3 * L);
+            }
+            a0.store(out + c), a1.store(out + c + L), a2.store(out + c + 2 * L), a3.store(out + c + 3 * L);
+          }
+          for (; c + L <= ce; c += L) {
+            Lanes<T> a0 = Lanes<T>::zero();
+            for (int64_t i = i0; i < i1; ++i) a0 += coef[i * G + g] * Lanes<T>::load(src + from[i] * C + c);
+            a0.store(out + c);
+          }
+          for (; c < ce; ++c) {
+            T a0 = T(0);
+            for (int64_t i = i0; i < i1; ++i) a0 += coef[i * G + g] * src[from[i] * C + c];
+            out[c] = a0;
+          }
         }
       }
       store_row_nchw(buf, dst, C, H, W, r / H, r % H);
@@ -347,6 +243,145 @@ inline int64_t corr_shift_pixel(const CorrGeom& g, int64_t p, int64_t k) {
   return y * g.W + x;
 }
 
+// Candidate taps of one pixel: the four tap vectors in the channels-last right (the zero vector outside) and the
+// bilinear weights and their derivatives.
+template <class T>
+struct CandTaps {
+  const T* r[4];
+  BilinearTaps<T> t;
+};
+template <class T>
+inline void sample_candidates(const CorrGeom& g, const T* R, const T* zero, const T* F, const T* O, int64_t n,
+                              int64_t p, CandTaps<T>* ct) {
+  for (int64_t k = 0; k < g.K; ++k) {
+    corr_sample_taps(g, F, O, n, p, k, ct[k].t);
+    for (int j = 0; j < 4; ++j) ct[k].r[j] = ct[k].t.idx[j] >= 0 ? R + (n * g.Pr() + ct[k].t.idx[j]) * g.C : zero;
+  }
+}
+
+// Σ_{c < nv·L} a[c]·b[c] as lane partials.
+template <class T>
+inline Lanes<T> dot_lanes(const T* a, const T* b, int64_t nv) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> acc = Lanes<T>::zero();
+  for (int64_t v = 0; v < nv; ++v) acc += Lanes<T>::load(a + v * L) * Lanes<T>::load(b + v * L);
+  return acc;
+}
+
+// Forward of image rows [r0, r1) (r = n·H + y). Per pixel: the left vector (from the channels-last left Lc, or
+// else a row of the NCHW left transposed into a block-local buffer, hot in L1), the
+// candidates' taps, one accumulator per (group, candidate) over the group's channels, then all G·K horizontal sums
+// at once. Sample: bilinear sample of the channels-last right R; WarpThenShift: the channels-last warped map Wd at
+// clamp(p + shift_k).
+template <class T>
+void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* Lc, const T* R, const T* Wd,
+                       const T* F, const T* O, T* Y, int64_t r0, int64_t r1) {
+  constexpr int L = Lanes<T>::L;
+  const int64_t C = g.C, H = g.H, W = g.W, P = g.P(), K = g.K, G = g.G, Cg = g.Cg, GK = G * K, nv = Cg / L;
+  T* zero = corr_scratch<T>(4, size_t(C));
+  std::fill_n(zero, C, T(0));
+  T* lrow = corr_scratch<T>(2, size_t(W * C));
+  CandTaps<T>* ct = corr_scratch<CandTaps<T>>(0, size_t(K));
+  Lanes<T>* acc = corr_scratch<Lanes<T>>(0, size_t(GK));
+  T* sums = corr_scratch<T>(11, size_t(GK));
+  T* tails = corr_scratch<T>(12, size_t(GK));
+  std::fill_n(tails, GK, T(0));
+  for (int64_t r = r0; r < r1; ++r) {
+    const int64_t n = r / H, y = r % H;
+    const T* lr = Lc ? Lc + (n * P + y * W) * C : lrow;
+    if (!Lc) load_row_cl(left, lrow, C, H, W, n, y);
+    for (int64_t x = 0; x < W; ++x) {
+      const int64_t p = y * W + x;
+      const T* lp = lr + x * C;
+      if (sample) sample_candidates(g, R, zero, F, O, n, p, ct);
+      for (int64_t k = 0; k < K; ++k) {
+        const T* wq = sample ? nullptr : Wd + (n * P + corr_shift_pixel(g, p, k)) * C;
+        for (int64_t gi = 0; gi < G; ++gi) {
+          const T* a = lp + gi * Cg;
+          if (sample) {
+            const T* b[4] = {ct[k].r[0] + gi * Cg, ct[k].r[1] + gi * Cg, ct[k].r[2] + gi * Cg, ct[k].r[3] + gi * Cg};
+            acc[gi * K + k] = interp_dot(a, b, ct[k].t.w, nv);
+            if (nv * L < Cg) tails[gi * K + k] = interp_dot_tail(a, b, ct[k].t.w, nv * L, Cg);
+          } else {
+            const T* b = wq + gi * Cg;
+            acc[gi * K + k] = dot_lanes(a, b, nv);
+            if (nv * L < Cg) {
+              T t = T(0);
+              for (int64_t c = nv * L; c < Cg; ++c) t += a[c] * b[c];
+              tails[gi * K + k] = t;
+            }
+          }
+        }
+      }
+      reduce_lanes(acc, GK, sums);
+      T* yp = Y + n * GK * P + p;
+      for (int64_t i = 0; i < GK; ++i) yp[i * P] = (sums[i] + tails[i]) / T(Cg);
+    }
+  }
+}
+
+// Backward pass 1 of the Sample mode over image rows [r0, r1) (Lc: channels-last left): the left gradient (WithL)
+// and the flow/offset gradients (WithD, from the four tap dot products D_j of every (candidate, group):
+// d out/d q = Σ_j (dw_j/dq) D_j / C_g), in the same sweep over the taps.
+template <class T, bool WithD, bool WithL>
+void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const T* F, const T* O, const T* GO,
+                               T* gleft, T* gflow, T* goff, int64_t r0, int64_t r1) {
+  constexpr int L = Lanes<T>::L;
+  const int64_t C = g.C, H = g.H, W = g.W, P = g.P(), K = g.K, G = g.G, Cg = g.Cg, GK = G * K, nv = Cg / L;
+  T* zero = corr_scratch<T>(4, size_t(C));
+  std::fill_n(zero, C, T(0));
+  T* grow = corr_scratch<T>(3, size_t(W * C));
+  CandTaps<T>* ct = corr_scratch<CandTaps<T>>(0, size_t(K));
+  Lanes<T>* D = corr_scratch<Lanes<T>>(1, size_t(4 * GK));
+  T* Ds = corr_scratch<T>(11, size_t(4 * GK));
+  T* Dt = corr_scratch<T>(12, size_t(4 * GK));
+  auto coef = [&](int64_t n, int64_t gi, int64_t k, int64_t p) { return GO[((n * G + gi) * K + k) * P + p] / T(Cg); };
+  for (int64_t r = r0; r < r1; ++r) {
+    const int64_t n = r / H, y = r % H;
+    if (WithL) std::fill_n(grow, W * C, T(0));
+    for (int64_t x = 0; x < W; ++x) {
+      const int64_t p = y * W + x;
+      const T* lp = Lc + (n * P + p) * C;
+      T* gl = grow + x * C;
+      sample_candidates(g, R, zero, F, O, n, p, ct);
+      for (int64_t k = 0; k < K; ++k)
+        for (int64_t gi = 0; gi < G; ++gi) {
+          const T a = coef(n, gi, k, p);
+          const T* b[4] = {ct[k].r[0] + gi * Cg, ct[k].r[1] + gi * Cg, ct[k].r[2] + gi * Cg, ct[k].r[3] + gi * Cg};
+          const T s[4] = {ct[k].t.w[0] * a, ct[k].t.w[1] * a, ct[k].t.w[2] * a, ct[k].t.w[3] * a};
+          const int64_t i4 = 4 * (k * G + gi);
+          interp_grad<T, WithD, WithL>(lp + gi * Cg, b, s, nv, Cg, D + i4, Dt + i4, gl + gi * Cg);
+        }
+      if (!WithD) continue;
+      reduce_lanes(D, 4 * GK, Ds);
+      T gfx = T(0), gfy = T(0);
+      for (int64_t k = 0; k < K; ++k) {
+        const BilinearTaps<T>& tp = ct[k].t;
+        T gqx = T(0), gqy = T(0);
+        for (int64_t gi = 0; gi < G; ++gi) {
+          const int64_t i4 = 4 * (k * G + gi);
+          const T d0 = Ds[i4] + Dt[i4], d1 = Ds[i4 + 1] + Dt[i4 + 1], d2 = Ds[i4 + 2] + Dt[i4 + 2],
+                  d3 = Ds[i4 + 3] + Dt[i4 + 3];
+          const T a = coef(n, gi, k, p);
+          gqx += a * (tp.dwx[0] * d0 + tp.dwx[1] * d1 + tp.dwx[2] * d2 + tp.dwx[3] * d3);
+          gqy += a * (tp.dwy[0] * d0 + tp.dwy[1] * d1 + tp.dwy[2] * d2 + tp.dwy[3] * d3);
+        }
+        if (goff) {
+          goff[(n * 2 * K + 2 * k) * P + p] = gqx;
+          goff[(n * 2 * K + 2 * k + 1) * P + p] = gqy;
+        }
+        gfx += gqx;
+        gfy += gqy;
+      }
+      if (gflow) {
+        gflow[(n * 2 + 0) * P + p] = gfx;
+        gflow[(n * 2 + 1) * P + p] = gfy;
+      }
+    }
+    if (WithL) store_row_nchw(grow, gleft, C, H, W, n, y);
+  }
+}
+
 inline void corr_validate(const Shape& ls, const Shape& rs, const Shape& fs, const Shape* os, CorrelationWindow w,
                           int64_t groups, CorrelationMode mode) {
   const char* op = "group_correlation";
@@ -384,27 +419,31 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   const Shape& ls = left.shape();
   detail::CorrGeom geo{ls[0], ls[1], ls[2], ls[3], right.size(2), right.size(3), groups, ls[1] / groups,
                        window.rows * window.cols, window.rows, window.cols, window.dilation, offsets.defined()};
-  const int64_t N = geo.N, C = geo.C, H = geo.H, W = geo.W, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G,
-                Cg = geo.Cg;
+  const int64_t N = geo.N, C = geo.C, H = geo.H, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G;
   const bool sample = mode == CorrelationMode::Sample;
 
-  Tensor<T> out = Tensor<T>::empty({N, G * K, H, W});
+  Tensor<T> out = Tensor<T>::empty({N, G * K, H, geo.W});
   const Tensor<T> lt = left.detached_contiguous();
   const Tensor<T> fl = flow.detached_contiguous();
   const Tensor<T> of = offsets.defined() ? offsets.detached_contiguous() : Tensor<T>();
-  // Channels-last right (N×P_r×C), randomly accessed by the taps; left is transposed one row at a time into a
-  // block-local buffer (no full copy). In WarpThenShift `wc` holds the warped right map, channels-last.
+  // Channels-last right (N×P_r×C), randomly accessed by the taps. Left: when recording, a full channels-last copy
+  // `lc` that the backward reuses (its left/flow pass and its right-gradient gather read whole pixel vectors);
+  // otherwise transposed one row at a time into a block-local buffer (no full copy). In WarpThenShift `wc` holds
+  // the warped right map, channels-last.
   const bool rec = autograd::should_record<T>({&left, &right, &flow, &offsets});
   // Kept for the backward when recording, else per-thread scratch.
-  Tensor<T> rc, wc;
-  if (rec) rc = Tensor<T>::empty({N, Pr, C});
+  Tensor<T> rc, lc, wc;
+  if (rec) {
+    rc = Tensor<T>::empty({N, Pr, C});
+    lc = Tensor<T>::empty({N, P, C});
+    detail::to_channels_last(lt.data(), lc.data(), N, C, P);
+  }
   T* Rw = rec ? rc.data() : detail::corr_scratch<T>(0, size_t(N * Pr * C));
   detail::to_channels_last(right.detached_contiguous().data(), Rw, N, C, Pr);
   const T* R = Rw;
   T* Wd = nullptr;
   const T* F = fl.data();
   const T* O = of.defined() ? of.data() : nullptr;
-  T* Y = out.data();
 
   if (!sample) {
     // Warp: wc[n, p] = Σ_j w_j right[n, tap_j] (zero outside).
@@ -428,40 +467,14 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   }
 
   parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
-    detail::BilinearTaps<T> tp;
-    const T* taps[4];
-    T* zero = detail::corr_scratch<T>(4, size_t(C));
-    std::fill_n(zero, C, T(0));
-    T* lrow = detail::corr_scratch<T>(2, size_t(W * C));
-    for (int64_t r = r0; r < r1; ++r) {
-      const int64_t n = r / H, y = r % H;
-      detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
-      for (int64_t x = 0; x < W; ++x) {
-        const int64_t p = y * W + x;
-        const T* lp = lrow + x * C;
-        T* yp = Y + n * G * K * P + p;
-        for (int64_t k = 0; k < K; ++k) {
-          if (sample) {
-            detail::corr_sample_taps(geo, F, O, n, p, k, tp);
-            for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
-            for (int64_t g = 0; g < G; ++g) {
-              const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
-              yp[(g * K + k) * P] = detail::interp_dot(lp + g * Cg, tg, tp.w, Cg) / T(Cg);
-            }
-          } else {
-            const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
-            for (int64_t g = 0; g < G; ++g) yp[(g * K + k) * P] = detail::dot1(lp + g * Cg, wq + g * Cg, Cg) / T(Cg);
-          }
-        }
-      }
-    }
+    detail::corr_forward_rows(geo, sample, lt.data(), rec ? lc.data() : nullptr, R, Wd, F, O, out.data(), r0, r1);
   });
 
   if (rec) {
-    // Saved: left as given (NCHW), right channels-last, and in WarpThenShift the warped map.
+    // Saved: left and right channels-last, and in WarpThenShift the warped map.
     autograd::record<T>(
         out, "group_correlation", {left, right, flow, offsets},
-        [geo, lt = lt.detach(), rc, fl, of, wc, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
+        [geo, lc, rc, fl, of, wc, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
           const int64_t N = geo.N, C = geo.C, H = geo.H, W = geo.W, P = geo.P(), Pr = geo.Pr(), K = geo.K,
                         G = geo.G, Cg = geo.Cg;
           const Tensor<T> go = gout.detached_contiguous();
@@ -476,65 +489,28 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
           if (need[3]) goff = Tensor<T>::empty({N, 2 * K, H, W});
           // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g
           auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[((n * G + g) * K + k) * P + p] / T(Cg); };
-          // Left channels-last in full, where a gather reads it at arbitrary pixels.
-          T* Lw = nullptr;
-          if (need[1] || (!sample && need[2])) {
-            Lw = detail::corr_scratch<T>(5, size_t(N * P * C));
-            detail::to_channels_last(lt.data(), Lw, N, C, P);
-          }
+          const T* Lw = lc.data();
 
           if (sample) {
-            // Pass 1, per row: left gradient, and flow/offset gradients from the same four dot products.
-            if (need[0] || need[2] || need[3]) {
+            // Pass 1, per row: left gradient, and flow/offset gradients from the same tap dot products.
+            const bool wd = need[2] || need[3];
+            if (need[0] || wd) {
+              T* gl = need[0] ? gleft.data() : nullptr;
+              T* gf = need[2] ? gflow.data() : nullptr;
+              T* gof = need[3] ? goff.data() : nullptr;
               parallel_for(0, N * H, geo.row_grain(), [&](int64_t r0, int64_t r1) {
-                detail::BilinearTaps<T> tp;
-                const T* taps[4];
-                T* zero = detail::corr_scratch<T>(4, size_t(C));
-                std::fill_n(zero, C, T(0));
-                T* lrow = detail::corr_scratch<T>(2, size_t(W * C));
-                T* grow = detail::corr_scratch<T>(3, size_t(W * C));
-                for (int64_t r = r0; r < r1; ++r) {
-                  const int64_t n = r / H, y = r % H;
-                  detail::load_row_cl(lt.data(), lrow, C, H, W, n, y);
-                  std::fill_n(grow, W * C, T(0));
-                  for (int64_t x = 0; x < W; ++x) {
-                    const int64_t p = y * W + x;
-                    const T* lp = lrow + x * C;
-                    T* gl = grow + x * C;
-                    T gfx = T(0), gfy = T(0);
-                    for (int64_t k = 0; k < K; ++k) {
-                      detail::corr_sample_taps(geo, F, O, n, p, k, tp);
-                      for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
-                      T gqx = T(0), gqy = T(0);
-                      for (int64_t g = 0; g < G; ++g) {
-                        const T a = coef(n, g, k, p);
-                        const T* tg[4] = {taps[0] + g * Cg, taps[1] + g * Cg, taps[2] + g * Cg, taps[3] + g * Cg};
-                        T gx, gy;
-                        detail::interp_grad(lp + g * Cg, tg, tp.w, tp.dwx, tp.dwy, a, Cg, gx, gy, gl + g * Cg);
-                        gqx += a * gx;
-                        gqy += a * gy;
-                      }
-                      if (need[3]) {
-                        goff.data()[(n * 2 * K + 2 * k) * P + p] = gqx;
-                        goff.data()[(n * 2 * K + 2 * k + 1) * P + p] = gqy;
-                      }
-                      gfx += gqx;
-                      gfy += gqy;
-                    }
-                    if (need[2]) {
-                      gflow.data()[(n * 2 + 0) * P + p] = gfx;
-                      gflow.data()[(n * 2 + 1) * P + p] = gfy;
-                    }
-                  }
-                  if (need[0]) detail::store_row_nchw(grow, gleft.data(), C, H, W, n, y);
-                }
+                if (wd && need[0])
+                  detail::corr_backward_sample_rows<T, true, true>(geo, Lw, R, F, O, GO, gl, gf, gof, r0, r1);
+                else if (wd)
+                  detail::corr_backward_sample_rows<T, true, false>(geo, Lw, R, F, O, GO, gl, gf, gof, r0, r1);
+                else
+                  detail::corr_backward_sample_rows<T, false, true>(geo, Lw, R, F, O, GO, gl, gf, gof, r0, r1);
               });
             }
             // Pass 2: right gradient, gathered per right pixel from the bucketed taps of all (n, p, k).
             if (need[1]) {
-              const T* L = Lw;
               detail::gather_scatter<T>(
-                  N * P * K, N, C, geo.Hr, geo.Wr, gright.data(),
+                  N * P * K, N, C, G, geo.Hr, geo.Wr, Lw, gright.data(),
                   [&](int64_t s, int64_t* tgt, T* w) {
                     const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
                     detail::BilinearTaps<T> tp;
@@ -544,15 +520,10 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                       w[j] = tp.w[j];
                     }
                   },
-                  [&](T* row, int64_t s, T w) {
+                  [&](int64_t s, T* cs) {
                     const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
-                    const T* lp = L + np * C;
-                    for (int64_t g = 0; g < G; ++g) {
-                      const T a = w * coef(n, g, k, p);
-                      T* rg = row + g * Cg;
-                      const T* lg = lp + g * Cg;
-                      for (int64_t c = 0; c < Cg; ++c) rg[c] += a * lg[c];
-                    }
+                    for (int64_t g = 0; g < G; ++g) cs[g] = coef(n, g, k, p);
+                    return np;
                   });
             }
           } else {
@@ -611,27 +582,40 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                 }
               });
               if (need[2]) {
+                // d warped(p) / d flow(p) = Σ_j (dw_j/dq) right[tap_j]: the four tap dot products with the warped
+                // map's gradient, reduced for a whole block of pixels at once.
                 parallel_for(0, N * P, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
-                  detail::BilinearTaps<T> tp;
-                  const T* taps[4];
-                  T D[4];
+                  constexpr int Ln = detail::Lanes<T>::L;
+                  const int64_t nv = C / Ln;
+                  detail::CandTaps<T>* ct = detail::corr_scratch<detail::CandTaps<T>>(0, size_t(b - a));
+                  detail::Lanes<T>* D = detail::corr_scratch<detail::Lanes<T>>(1, size_t(4 * (b - a)));
+                  T* Ds = detail::corr_scratch<T>(11, size_t(4 * (b - a)));
+                  T* Dt = detail::corr_scratch<T>(12, size_t(4 * (b - a)));
                   T* zero = detail::corr_scratch<T>(4, size_t(C));
                   std::fill_n(zero, C, T(0));
                   for (int64_t i = a; i < b; ++i) {
                     const int64_t n = i / P, p = i % P;
-                    detail::corr_warp_taps(geo, F, n, p, tp);
-                    for (int j = 0; j < 4; ++j) taps[j] = tp.idx[j] >= 0 ? R + (n * Pr + tp.idx[j]) * C : zero;
-                    detail::dot4(GW + i * C, taps, C, D);
-                    gflow.data()[(n * 2 + 0) * P + p] =
-                        tp.dwx[0] * D[0] + tp.dwx[1] * D[1] + tp.dwx[2] * D[2] + tp.dwx[3] * D[3];
-                    gflow.data()[(n * 2 + 1) * P + p] =
-                        tp.dwy[0] * D[0] + tp.dwy[1] * D[1] + tp.dwy[2] * D[2] + tp.dwy[3] * D[3];
+                    detail::CandTaps<T>& c = ct[i - a];
+                    detail::corr_warp_taps(geo, F, n, p, c.t);
+                    for (int j = 0; j < 4; ++j) c.r[j] = c.t.idx[j] >= 0 ? R + (n * Pr + c.t.idx[j]) * C : zero;
+                    detail::interp_grad<T, true, false>(GW + i * C, c.r, c.t.w, nv, C, D + 4 * (i - a),
+                                                        Dt + 4 * (i - a), nullptr);
+                  }
+                  detail::reduce_lanes(D, 4 * (b - a), Ds);
+                  for (int64_t i = a; i < b; ++i) {
+                    const int64_t n = i / P, p = i % P;
+                    const detail::BilinearTaps<T>& tp = ct[i - a].t;
+                    const T* d = Ds + 4 * (i - a);
+                    const T* t = Dt + 4 * (i - a);
+                    const T d0 = d[0] + t[0], d1 = d[1] + t[1], d2 = d[2] + t[2], d3 = d[3] + t[3];
+                    gflow.data()[(n * 2 + 0) * P + p] = tp.dwx[0] * d0 + tp.dwx[1] * d1 + tp.dwx[2] * d2 + tp.dwx[3] * d3;
+                    gflow.data()[(n * 2 + 1) * P + p] = tp.dwy[0] * d0 + tp.dwy[1] * d1 + tp.dwy[2] * d2 + tp.dwy[3] * d3;
                   }
                 });
               }
               if (need[1]) {
                 detail::gather_scatter<T>(
-                    N * P, N, C, geo.Hr, geo.Wr, gright.data(),
+                    N * P, N, C, 1, geo.Hr, geo.Wr, GW, gright.data(),
                     [&](int64_t s, int64_t* tgt, T* w) {
                       const int64_t n = s / P, p = s % P;
                       detail::BilinearTaps<T> tp;
@@ -641,9 +625,9 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                         w[j] = tp.w[j];
                       }
                     },
-                    [&](T* row, int64_t s, T w) {
-                      const T* gw = GW + s * C;
-                      for (int64_t c = 0; c < C; ++c) row[c] += w * gw[c];
+                    [&](int64_t s, T* cs) {
+                      cs[0] = T(1);
+                      return s;
                     });
               }
             }

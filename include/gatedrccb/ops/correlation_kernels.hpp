@@ -1,0 +1,232 @@
+#pragma once
+// Building blocks of the fused correlation kernels (correlation.hpp, convex_upsample.hpp); internal, no autograd:
+//  * Lanes<T>: one 512-bit vector of T (16 floats / 8 doubles) with by-value arithmetic. With AVX-512 and
+//    GCC/Clang it is a vector-extension type; otherwise a lane array that the compiler may vectorise for what
+//    the target has. Either way lane l of a sum is the same sequence of operations, so results do not depend on
+//    the thread count. (The vector type is only used where AVX-512 is enabled, so no -Wpsabi ABI notes.)
+//  * reduce_lanes: the horizontal sums of many vectors at once. A kernel that dots 64-channel groups produces one
+//    accumulator per (candidate, group); summing each alone costs ~30 µops (extracts and a serial add chain) against
+//    ~20 for the dot itself. Reducing 16 accumulators together with a transpose-add tree costs 15 adds and 30
+//    shuffles for all 16, about 3 µops each.
+//  * NCHW <-> channels-last transposes in 16×16 tiles (AVX-512 shuffles for float; scalar tiles otherwise).
+#include <algorithm>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+#include "../core/parallel.hpp"
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+namespace gatedrccb {
+namespace detail {
+
+#if defined(__AVX512F__) && (defined(__GNUC__) || defined(__clang__))
+#define GATEDRCCB_CORR_VEC 1
+#else
+#define GATEDRCCB_CORR_VEC 0
+#endif
+
+template <class T>
+struct Lanes {
+  static constexpr int L = int(64 / sizeof(T));
+#if GATEDRCCB_CORR_VEC
+  typedef T vec_t __attribute__((vector_size(64)));
+  vec_t v;
+  static Lanes zero() { return Lanes{vec_t{}}; }
+  static Lanes load(const T* p) {
+    Lanes r;
+    std::memcpy(&r.v, p, sizeof r.v);
+    return r;
+  }
+  void store(T* p) const { std::memcpy(p, &v, sizeof v); }
+  Lanes& operator+=(const Lanes& o) {
+    v += o.v;
+    return *this;
+  }
+  friend Lanes operator+(const Lanes& a, const Lanes& b) { return Lanes{a.v + b.v}; }
+  friend Lanes operator-(const Lanes& a, const Lanes& b) { return Lanes{a.v - b.v}; }
+  friend Lanes operator*(const Lanes& a, const Lanes& b) { return Lanes{a.v * b.v}; }
+  friend Lanes operator*(T s, const Lanes& b) { return Lanes{s * b.v}; }
+  T sum() const {
+    T t[L];
+    std::memcpy(t, &v, sizeof t);
+    T s = T(0);
+    for (int l = 0; l < L; ++l) s += t[l];
+    return s;
+  }
+#else
+  T v[L];
+  static Lanes zero() { return Lanes{}; }
+  static Lanes load(const T* p) {
+    Lanes r;
+    std::memcpy(r.v, p, sizeof r.v);
+    return r;
+  }
+  void store(T* p) const { std::memcpy(p, v, sizeof v); }
+  Lanes& operator+=(const Lanes& o) {
+    for (int l = 0; l < L; ++l) v[l] += o.v[l];
+    return *this;
+  }
+  friend Lanes operator+(Lanes a, const Lanes& b) { return a += b; }
+  friend Lanes operator-(Lanes a, const Lanes& b) {
+    for (int l = 0; l < L; ++l) a.v[l] -= b.v[l];
+    return a;
+  }
+  friend Lanes operator*(Lanes a, const Lanes& b) {
+    for (int l = 0; l < L; ++l) a.v[l] *= b.v[l];
+    return a;
+  }
+  friend Lanes operator*(T s, Lanes b) {
+    for (int l = 0; l < L; ++l) b.v[l] *= s;
+    return b;
+  }
+  T sum() const {
+    T s = T(0);
+    for (int l = 0; l < L; ++l) s += v[l];
+    return s;
+  }
+#endif
+};
+
+// sums[i] = Σ_l v[i].lane(l), i < n. The summation order of each sum is fixed by n's chunking into 16s only.
+template <class T>
+inline void reduce_lanes(const Lanes<T>* v, int64_t n, T* sums) {
+  for (int64_t i = 0; i < n; ++i) sums[i] = v[i].sum();
+}
+#if GATEDRCCB_CORR_VEC
+// The shuffles below through their zero-masked forms with a full mask: the plain intrinsics pass GCC 12's
+// self-initialised _mm512_undefined_ps() through, which -Wuninitialized reports at every use.
+template <int imm>
+inline __m512 sh128(__m512 a, __m512 b) {
+  return _mm512_maskz_shuffle_f32x4(__mmask16(0xFFFF), a, b, imm);
+}
+template <int imm>
+inline __m512 sh32(__m512 a, __m512 b) {
+  return _mm512_maskz_shuffle_ps(__mmask16(0xFFFF), a, b, imm);
+}
+inline __m512 unlo_ps(__m512 a, __m512 b) { return _mm512_maskz_unpacklo_ps(__mmask16(0xFFFF), a, b); }
+inline __m512 unhi_ps(__m512 a, __m512 b) { return _mm512_maskz_unpackhi_ps(__mmask16(0xFFFF), a, b); }
+inline __m512d unlo_pd(__m512d a, __m512d b) { return _mm512_maskz_unpacklo_pd(__mmask8(0xFF), a, b); }
+inline __m512d unhi_pd(__m512d a, __m512d b) { return _mm512_maskz_unpackhi_pd(__mmask8(0xFF), a, b); }
+// Sums of 16 vectors of 16 floats in one vector: four levels of pairwise adds that halve the partial sums per
+// output while doubling the outputs per vector (128-bit blocks, then 64-bit pairs, then single lanes).
+inline __m512 reduce16(const __m512* v) {
+  __m512 a[8], b[4], c[2];
+  for (int i = 0; i < 8; ++i)  // lanes 0-7: v[i]'s 8 partials, lanes 8-15: v[i + 8]'s
+    a[i] = _mm512_add_ps(sh128<0x44>(v[i], v[i + 8]), sh128<0xEE>(v[i], v[i + 8]));
+  for (int i = 0; i < 4; ++i)  // 128-bit block: {i, i + 8, i + 4, i + 12} (4 partials each)
+    b[i] = _mm512_add_ps(sh128<0x88>(a[i], a[i + 4]), sh128<0xDD>(a[i], a[i + 4]));
+  for (int i = 0; i < 2; ++i) {  // 2 partials per output, 2 outputs per block
+    const __m512d x = _mm512_castps_pd(b[i]), y = _mm512_castps_pd(b[i + 2]);
+    c[i] = _mm512_add_ps(_mm512_castpd_ps(unlo_pd(x, y)), _mm512_castpd_ps(unhi_pd(x, y)));
+  }
+  return _mm512_add_ps(sh32<0x88>(c[0], c[1]), sh32<0xDD>(c[0], c[1]));
+}
+// Lane of reduce16's result that holds the sum of input vector i (the tree's output order).
+inline int reduce16_lane(int i) {
+  // Level 1 puts v[i] (i < 8) in half 0 of a[i], v[i+8] in half 1; level 2 maps a[i] (i < 4) to blocks 0/2 (lo/hi
+  // half) of b[i] and a[i+4] to blocks 1/3; level 3 puts b[i] (i < 2) at pair 0 and b[i+2] at pair 1 of c[i];
+  // level 4 puts c[0] at lanes 0-1 and c[1] at lanes 2-3 of each block.
+  const int half = i >> 3, ai = i & 7;           // a[ai], half
+  const int bi = ai & 3, block = half + 2 * (ai >> 2);  // b[bi], 128-bit block
+  const int ci = bi & 1, pair = bi >> 1;           // c[ci], 64-bit pair within the block
+  return block * 4 + ci * 2 + pair;
+}
+template <>
+inline void reduce_lanes<float>(const Lanes<float>* v, int64_t n, float* sums) {
+  static const struct Perm {
+    int lane[16];
+    Perm() {
+      for (int i = 0; i < 16; ++i) lane[i] = reduce16_lane(i);
+    }
+  } perm;
+  __m512 in[16];
+  alignas(64) float out[16];
+  for (int64_t i0 = 0; i0 < n; i0 += 16) {
+    const int64_t m = std::min<int64_t>(16, n - i0);
+    for (int64_t j = 0; j < 16; ++j) in[j] = j < m ? __m512(v[i0 + j].v) : _mm512_setzero_ps();
+    _mm512_store_ps(out, reduce16(in));
+    for (int64_t j = 0; j < m; ++j) sums[i0 + j] = out[perm.lane[j]];
+  }
+}
+#endif
+
+// dst[c·lds + r] = src[r·lss + c] for r < rows, c < cols (a rows × cols tile, both at most 16).
+template <class T>
+inline void transpose_tile(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+}
+#if GATEDRCCB_CORR_VEC
+// A full 16×16 float tile in registers: interleave pairs of rows (32-bit, then 64-bit), then gather the 128-bit
+// blocks.
+inline void transpose_tile16(const float* src, int64_t lss, float* dst, int64_t lds) {
+  __m512 r[16], t[16];
+  for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(src + i * lss);
+  for (int i = 0; i < 16; i += 2) {
+    t[i] = unlo_ps(r[i], r[i + 1]);
+    t[i + 1] = unhi_ps(r[i], r[i + 1]);
+  }
+  // u[4q + m] per block k: rows 4q..4q+3 of column 4k + m.
+  for (int q = 0; q < 4; ++q) {
+    const __m512d a = _mm512_castps_pd(t[4 * q]), b = _mm512_castps_pd(t[4 * q + 1]),
+                  c = _mm512_castps_pd(t[4 * q + 2]), d = _mm512_castps_pd(t[4 * q + 3]);
+    r[4 * q + 0] = _mm512_castpd_ps(unlo_pd(a, c));
+    r[4 * q + 1] = _mm512_castpd_ps(unhi_pd(a, c));
+    r[4 * q + 2] = _mm512_castpd_ps(unlo_pd(b, d));
+    r[4 * q + 3] = _mm512_castpd_ps(unhi_pd(b, d));
+  }
+  for (int m = 0; m < 4; ++m) {
+    const __m512 v = sh128<0x88>(r[m], r[4 + m]), w = sh128<0xDD>(r[m], r[4 + m]);
+    const __m512 x = sh128<0x88>(r[8 + m], r[12 + m]), y = sh128<0xDD>(r[8 + m], r[12 + m]);
+    _mm512_storeu_ps(dst + (0 + m) * lds, sh128<0x88>(v, x));
+    _mm512_storeu_ps(dst + (8 + m) * lds, sh128<0xDD>(v, x));
+    _mm512_storeu_ps(dst + (4 + m) * lds, sh128<0x88>(w, y));
+    _mm512_storeu_ps(dst + (12 + m) * lds, sh128<0xDD>(w, y));
+  }
+}
+template <>
+inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int64_t lds, int64_t rows, int64_t cols) {
+  if (rows == 16 && cols == 16) return transpose_tile16(src, lss, dst, lds);
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+}
+#endif
+
+// A rows × cols matrix (ld lss) transposed into dst (ld lds), tile by tile.
+template <class T>
+inline void transpose_2d(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
+  for (int64_t r0 = 0; r0 < rows; r0 += 16)
+    for (int64_t c0 = 0; c0 < cols; c0 += 16)
+      transpose_tile(src + r0 * lss + c0, lss, dst + c0 * lds + r0, lds, std::min<int64_t>(16, rows - r0),
+                     std::min<int64_t>(16, cols - c0));
+}
+
+// N×C×P -> N×P×C, blocks of 64 pixels (each block reads 64-element runs of every channel plane).
+template <class T>
+void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
+  constexpr int64_t TP = 64;
+  const int64_t pb = (P + TP - 1) / TP;
+  parallel_for(0, N * pb, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) {
+      const int64_t n = b / pb, p0 = (b % pb) * TP, p1 = std::min(P, p0 + TP);
+      transpose_2d(src + n * C * P + p0, P, dst + n * P * C + p0 * C, C, C, p1 - p0);
+    }
+  });
+}
+
+// Row y of image n of an N×C×H×W array as a W×C channels-last row, and back.
+template <class T>
+void load_row_cl(const T* src, T* buf, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
+  transpose_2d(src + n * C * H * W + y * W, H * W, buf, C, C, W);
+}
+template <class T>
+void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
+  transpose_2d(buf, C, dst + n * C * H * W + y * W, H * W, W, C);
+}
+
+}  // namespace detail
+}  // namespace gatedrccb
