@@ -1,10 +1,21 @@
 #pragma once
 // A shared, 64-byte-aligned buffer of n elements. Views share one Storage; it is freed with its last view.
+//
+// Large buffers (>= 4 MiB) are placed on 2 MiB boundaries with transparent huge pages advised, and recently freed
+// ones are kept in a small bounded cache for the next buffer of the same rounded size. Both are about this
+// project's VMs, where touching a fresh page is expensive: glibc serves large blocks with a fresh mmap and unmaps
+// them on free, so every such tensor page-faults all its 4 KiB pages again (~50 µs each measured here: a 64 MiB
+// add ran at 0.3 GB/s instead of 8); huge pages fault 512× less often but the kernel still zeroes 2 MiB per fault
+// (clear_page was 9 % of a correlation forward+backward at C = 256, 96×128, which allocates four 12.6 MB tensors
+// per call). A training loop allocates the same sizes every step, so reuse removes both costs. The cache holds at
+// most set_large_block_cache_limit() bytes (default 256 MiB; 0 turns it off) and is shared by all threads.
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <new>
+#include <vector>
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -12,6 +23,102 @@
 #include "error.hpp"
 
 namespace gatedrccb {
+
+namespace detail {
+
+constexpr size_t kLargeBlock = size_t(4) << 20;  // from here on: 2 MiB alignment, huge pages, the cache
+constexpr size_t kHugePage = size_t(2) << 20;
+
+// Freed large blocks by exact (2 MiB-rounded) size, oldest first. Never destroyed: a tensor that outlives static
+// destruction may still return its block.
+class BlockCache {
+ public:
+  static BlockCache& get() {
+    static BlockCache* c = new BlockCache();
+    return *c;
+  }
+  void* take(size_t bytes) {
+    std::lock_guard<std::mutex> lock(m_);
+    for (size_t i = blocks_.size(); i-- > 0;)
+      if (blocks_[i].bytes == bytes) {
+        void* p = blocks_[i].p;
+        blocks_.erase(blocks_.begin() + std::ptrdiff_t(i));
+        held_ -= bytes;
+        return p;
+      }
+    return nullptr;
+  }
+  // Keeps p (evicting the oldest blocks to stay within the limit) or frees it.
+  void give(void* p, size_t bytes) {
+    std::vector<void*> drop;
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      if (bytes > limit_) {
+        drop.push_back(p);
+      } else {
+        while (held_ + bytes > limit_) {
+          drop.push_back(blocks_.front().p);
+          held_ -= blocks_.front().bytes;
+          blocks_.erase(blocks_.begin());
+        }
+        blocks_.push_back({p, bytes});
+        held_ += bytes;
+      }
+    }
+    for (void* d : drop) std::free(d);
+  }
+  void set_limit(size_t bytes) {
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      limit_ = bytes;
+    }
+    trim();
+  }
+  size_t limit() {
+    std::lock_guard<std::mutex> lock(m_);
+    return limit_;
+  }
+  size_t held() {
+    std::lock_guard<std::mutex> lock(m_);
+    return held_;
+  }
+  // Frees cached blocks until at most the limit is held.
+  void trim() {
+    std::vector<void*> drop;
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      while (held_ > limit_) {
+        drop.push_back(blocks_.front().p);
+        held_ -= blocks_.front().bytes;
+        blocks_.erase(blocks_.begin());
+      }
+    }
+    for (void* d : drop) std::free(d);
+  }
+
+ private:
+  struct Block {
+    void* p;
+    size_t bytes;
+  };
+  std::mutex m_;
+  std::vector<Block> blocks_;
+  size_t held_ = 0, limit_ = size_t(256) << 20;
+};
+
+}  // namespace detail
+
+// Bytes of freed large buffers the library may keep for reuse (default 256 MiB; 0: free every buffer at once).
+inline void set_large_block_cache_limit(size_t bytes) { detail::BlockCache::get().set_limit(bytes); }
+inline size_t large_block_cache_limit() { return detail::BlockCache::get().limit(); }
+// Bytes currently held by that cache.
+inline size_t large_block_cache_held() { return detail::BlockCache::get().held(); }
+// Frees everything the cache holds.
+inline void release_large_block_cache() {
+  const size_t l = large_block_cache_limit();
+  set_large_block_cache_limit(0);
+  set_large_block_cache_limit(l);
+}
 
 template <class T>
 class Storage {
@@ -24,24 +131,25 @@ class Storage {
     size_t bytes = size_t(n) * sizeof(T);
     bytes = (bytes + alignment - 1) / alignment * alignment;  // aligned_alloc needs a multiple of the alignment
     size_t align = alignment;
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    // glibc serves blocks above its largest mmap threshold (32 MiB) with a fresh mmap each time and unmaps them on
-    // free, so every such tensor page-faults all its 4 KiB pages again; on this project's VMs a fault costs ~50 us
-    // (a 64 MiB add ran at 0.3 GB/s instead of 8). On 2 MiB boundaries with transparent huge pages it faults 512×
-    // less often (bench_elementwise).
-    constexpr size_t huge = size_t(2) << 20;
-    if (bytes >= size_t(32) << 20) {
-      align = huge;
-      bytes = (bytes + huge - 1) / huge * huge;
+    if (bytes >= detail::kLargeBlock) {
+      align = detail::kHugePage;
+      bytes = (bytes + detail::kHugePage - 1) / detail::kHugePage * detail::kHugePage;
+      large_ = bytes;
+      data_ = static_cast<T*>(detail::BlockCache::get().take(bytes));
+      if (data_) return;
     }
-#endif
     data_ = static_cast<T*>(std::aligned_alloc(align, bytes));
     if (!data_) throw std::bad_alloc();
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-    if (align == huge) (void)madvise(data_, bytes, MADV_HUGEPAGE);  // advice only: failure changes nothing
+    if (large_) (void)madvise(data_, bytes, MADV_HUGEPAGE);  // advice only: failure changes nothing
 #endif
   }
-  ~Storage() { std::free(data_); }
+  ~Storage() {
+    if (large_ && data_)
+      detail::BlockCache::get().give(data_, large_);
+    else
+      std::free(data_);
+  }
   Storage(const Storage&) = delete;
   Storage& operator=(const Storage&) = delete;
 
@@ -52,6 +160,7 @@ class Storage {
  private:
   T* data_ = nullptr;
   int64_t n_ = 0;
+  size_t large_ = 0;  // rounded byte size of a large block (it goes back to the cache), else 0
 };
 
 }  // namespace gatedrccb
