@@ -163,7 +163,14 @@ TEST_CASE("conv2d: pointwise and depthwise fast paths agree with the general pat
                                {"pointwise groups 2", {1, 8, 17, 40}, {6, 4, 1, 1}, {1, 0, 1, 2}},
                                {"depthwise 3x3", {2, 16, 19, 37}, {16, 1, 3, 3}, {1, 1, 1, 16}},
                                {"depthwise 3x3 stride 2", {1, 8, 19, 37}, {8, 1, 3, 3}, {2, 1, 1, 8}},
-                               {"depthwise 5x5 x2 multiplier", {1, 4, 12, 13}, {8, 1, 5, 5}, {1, 2, 1, 4}}};
+                               {"depthwise 5x5 x2 multiplier", {1, 4, 12, 13}, {8, 1, 5, 5}, {1, 2, 1, 4}},
+                               // fp32 AVX-512 depthwise: 64-column chunks plus ragged 16-column tails, padding 0
+                               // and 2, rectangular kernels, width below one vector
+                               {"depthwise 3x3 wide", {2, 3, 9, 150}, {3, 1, 3, 3}, {1, 1, 1, 3}},
+                               {"depthwise 3x3 no padding", {1, 4, 8, 70}, {4, 1, 3, 3}, {1, 0, 1, 4}},
+                               {"depthwise 3x3 pad 2 x3 multiplier", {1, 2, 7, 20}, {6, 1, 3, 3}, {1, 2, 1, 2}},
+                               {"depthwise 1x7 pad (0,3)", {1, 3, 5, 67}, {3, 1, 1, 7}, {1, {0, 3}, 1, 3}},
+                               {"depthwise 5x1 narrow", {1, 3, 9, 5}, {3, 1, 5, 1}, {1, {2, 0}, 1, 3}}};
   for (const auto& f : fps) {
     CAPTURE(f.name);
     std::vector<TF> gx, gw, gb, ys;
@@ -248,6 +255,9 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"K > 256, ragged", {2, 30, 9, 37}, {13, 30, 3, 3}, true, {1, 1, 1, 1}});
   cs.push_back({"K > 256, groups 2", {1, 64, 7, 40}, {18, 32, 3, 3}, true, {1, 1, 1, 2}});
   cs.push_back({"pointwise wide", {1, 40, 5, 70}, {20, 40, 1, 1}, true, {}});
+  cs.push_back({"depthwise 3x3 wide", {2, 5, 6, 133}, {5, 1, 3, 3}, true, {1, 1, 1, 5}});
+  cs.push_back({"depthwise 3x3 x2 multiplier, width 70", {1, 3, 7, 70}, {6, 1, 3, 3}, false, {1, 1, 1, 3}});
+  cs.push_back({"stem 3x3 3->32 stride 2", {1, 3, 18, 70}, {32, 3, 3, 3}, true, {2, 1, 1, 1}});
   uint64_t seed = 500;
   for (const auto& c : cs) {
     CAPTURE(c.name);
