@@ -255,6 +255,14 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"K > 256, ragged", {2, 30, 9, 37}, {13, 30, 3, 3}, true, {1, 1, 1, 1}});
   cs.push_back({"K > 256, groups 2", {1, 64, 7, 40}, {18, 32, 3, 3}, true, {1, 1, 1, 2}});
   cs.push_back({"pointwise wide", {1, 40, 5, 70}, {20, 40, 1, 1}, true, {}});
+  // Output rows of >= 16 columns: the forward's vectorised panel im2col (runs wrapping to the next output row,
+  // borders as lane masks, dilation, row stride 2, rectangular kernels, a row of exactly 16).
+  cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});
+  cs.push_back({"panel im2col dilation 2 pad 2", {1, 3, 9, 29}, {4, 3, 3, 3}, true, {1, 2, 2, 1}});
+  cs.push_back({"panel im2col stride (2,1) pad (1,0)", {1, 3, 11, 24}, {5, 3, 3, 3}, false, {{2, 1}, {1, 0}, 1, 1}});
+  cs.push_back({"panel im2col 1x5 width 16", {1, 6, 4, 16}, {3, 6, 1, 5}, true, {1, {0, 2}, 1, 1}});
+  cs.push_back({"panel im2col 5x1 width 19", {1, 6, 8, 19}, {3, 6, 5, 1}, true, {1, {2, 0}, 1, 1}});
+  cs.push_back({"panel im2col 7x7 pad 3", {1, 2, 9, 23}, {8, 2, 7, 7}, true, {1, 3, 1, 1}});
   cs.push_back({"depthwise 3x3 wide", {2, 5, 6, 133}, {5, 1, 3, 3}, true, {1, 1, 1, 5}});
   cs.push_back({"depthwise 3x3 x2 multiplier, width 70", {1, 3, 7, 70}, {6, 1, 3, 3}, false, {1, 1, 1, 3}});
   cs.push_back({"stem 3x3 3->32 stride 2", {1, 3, 18, 70}, {32, 3, 3, 3}, true, {2, 1, 1, 1}});

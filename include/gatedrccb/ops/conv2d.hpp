@@ -152,7 +152,7 @@ void conv_forward_gemm(const ConvSpec& s, const T* x, const T* w, const T* bias,
 constexpr int64_t kConvMR = 8, kConvNR = 48, kConvKC = GATEDRCCB_CONV_KC;
 
 inline void conv_kernel_8x48(int64_t kc, const float* a, const float* b, float* c, int64_t ldc, int64_t rows,
-                             const __mmask16* m, bool accumulate) {
+                             const __mmask16* m, bool accumulate, const float* rbias) {
   __m512 acc[8][3];
 #pragma GCC unroll 8
   for (int r = 0; r < 8; ++r) acc[r][0] = acc[r][1] = acc[r][2] = _mm512_setzero_ps();
@@ -173,6 +173,7 @@ inline void conv_kernel_8x48(int64_t kc, const float* a, const float* b, float* 
     for (int v = 0; v < 3; ++v) {
       __m512 x = acc[r][v];
       if (accumulate) x = _mm512_add_ps(_mm512_maskz_loadu_ps(m[v], cr + 16 * v), x);
+      if (rbias) x = _mm512_add_ps(x, _mm512_set1_ps(rbias[r]));
       _mm512_mask_storeu_ps(cr + 16 * v, m[v], x);
     }
   }
@@ -181,9 +182,10 @@ inline void conv_kernel_8x48(int64_t kc, const float* a, const float* b, float* 
 inline __mmask16 lane_mask(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1); }
 
 // C (M × N, ld ldc) (+)= A · B over an inner size D, A packed as ceil(M/8) panels [D][8], B as ceil(N/48) panels
-// [D][48] (64-byte aligned). accumulate: add to C's contents instead of overwriting them.
+// [D][48] (64-byte aligned). accumulate: add to C's contents instead of overwriting them. bias (M values or null):
+// added to each row once its sum is complete (the same rounding as a separate pass over C afterwards).
 inline void gemm_packed_avx512(int64_t M, int64_t N, int64_t D, const float* ap, const float* bp, float* c,
-                               int64_t ldc, bool accumulate) {
+                               int64_t ldc, bool accumulate, const float* bias = nullptr) {
   const int64_t mp = (M + kConvMR - 1) / kConvMR, np = (N + kConvNR - 1) / kConvNR;
   for (int64_t d0 = 0; d0 < D; d0 += kConvKC) {
     const int64_t dc = std::min(kConvKC, D - d0);
@@ -193,7 +195,7 @@ inline void gemm_packed_avx512(int64_t M, int64_t N, int64_t D, const float* ap,
       for (int64_t q = 0; q < mp; ++q)
         conv_kernel_8x48(dc, ap + (q * D + d0) * kConvMR, bp + (p * D + d0) * kConvNR,
                          c + q * kConvMR * ldc + p * kConvNR, ldc, std::min(kConvMR, M - q * kConvMR), m,
-                         accumulate || d0 > 0);
+                         accumulate || d0 > 0, bias && d0 + dc == D ? bias + q * kConvMR : nullptr);
     }
   }
 }
@@ -243,6 +245,60 @@ inline void pack_colsNR(const float* b, int64_t ldb, int64_t D, int64_t N, float
   }
 }
 
+// Lanes l of a 16-lane run starting at column c that lie in [0, W).
+inline __mmask16 dw_in_mask(int64_t c, int64_t W) {
+  return __mmask16(lane_mask(W - c) & ~lane_mask(-c));
+}
+constexpr int64_t kDwMaxKw = 8;
+
+// im2col of output positions [c0, c1) (at most 48) into one 48-column panel [K][48], zero past c1: each 16-lane run
+// is one or two masked loads of an input row (two where it wraps to the next output row), so there are no short
+// copies and no separate zero fill. Stride 1 along the width, output rows of at least 16, kw <= kDwMaxKw.
+inline bool panel_im2col_ok(const Window2d& g) { return g.sw == 1 && g.Wo >= 16 && g.kw <= kDwMaxKw; }
+
+inline void im2col_panel48_avx512(const float* x, int64_t nc, const Window2d& g, int64_t c0, int64_t c1,
+                                  float* panel) {
+  const int64_t plane = g.H * g.W;
+  int64_t ohA[3], n1[3];
+  __mmask16 mA[3][kDwMaxKw], mB[3][kDwMaxKw];
+  bool live[3];
+  for (int v = 0; v < 3; ++v) {
+    const int64_t pos = c0 + 16 * v;
+    live[v] = pos < c1;
+    const __mmask16 valid = live[v] ? lane_mask(c1 - pos) : __mmask16(0);
+    ohA[v] = live[v] ? pos / g.Wo : 0;
+    const int64_t ow = pos - ohA[v] * g.Wo;
+    n1[v] = std::min<int64_t>(16, g.Wo - ow);
+    const __mmask16 first = lane_mask(n1[v]);
+    for (int64_t j = 0; j < g.kw; ++j) {
+      mA[v][j] = valid & first & dw_in_mask(ow - g.pw + j * g.dw, g.W);
+      mB[v][j] = valid & __mmask16(~first) & dw_in_mask(-n1[v] - g.pw + j * g.dw, g.W);
+    }
+  }
+  for (int64_t c = 0; c < nc; ++c) {
+    const float* xc = x + c * plane;
+    for (int64_t i = 0; i < g.kh; ++i) {
+      const float* rowA[3];
+      const float* rowB[3];
+      for (int v = 0; v < 3; ++v) {
+        const int64_t ia = ohA[v] * g.sh - g.ph + i * g.dh, ib = ia + g.sh;
+        rowA[v] = live[v] && ia >= 0 && ia < g.H ? xc + ia * g.W + (c0 + 16 * v - ohA[v] * g.Wo) - g.pw : nullptr;
+        rowB[v] = live[v] && ib >= 0 && ib < g.H ? xc + ib * g.W - n1[v] - g.pw : nullptr;
+      }
+      float* dst = panel + (c * g.kh + i) * g.kw * kConvNR;
+      for (int64_t j = 0; j < g.kw; ++j) {
+#pragma GCC unroll 3
+        for (int v = 0; v < 3; ++v) {
+          __m512 r = _mm512_setzero_ps();
+          if (rowA[v] && mA[v][j]) r = _mm512_maskz_loadu_ps(mA[v][j], rowA[v] + j * g.dw);
+          if (rowB[v] && mB[v][j]) r = _mm512_mask_loadu_ps(r, mB[v][j], rowB[v] + j * g.dw);
+          _mm512_store_ps(dst + j * kConvNR + 16 * v, r);
+        }
+      }
+    }
+  }
+}
+
 inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias, float* y) {
   const Window2d& g = s.g;
   const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
@@ -255,23 +311,22 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
       const int64_t l0 = ti * s.tile_cols(), l1 = std::min(L, l0 + s.tile_cols()), t = l1 - l0;
       const int64_t np = (t + kConvNR - 1) / kConvNR;
       const float* xin = x + (n * s.C + grp * s.Cg) * HW;
-      // The im2col tile written straight into 48-column panels.
-      float* bp = conv_scratch<float>(size_t(np * K * kConvNR), 0);
+      // One 48-column panel of the im2col tile at a time, multiplied right after it is written: the panel
+      // (K × 48, ~200 KiB for K = 1152) stays in L2, where the whole tile (MiBs) went to L3 and back.
+      float* panel = conv_scratch<float>(size_t(K * kConvNR), 0);
+      float* out = y + (n * s.Cout + grp * s.Coutg) * L + l0;
       for (int64_t p = 0; p < np; ++p) {
         const int64_t c0 = l0 + p * kConvNR, c1 = std::min(l1, c0 + kConvNR);
-        float* panel = bp + p * K * kConvNR;
-        im2col_tile(xin, s.Cg, g, c0, c1, panel, kConvNR);
-        if (c1 - c0 < kConvNR)
-          for (int64_t k = 0; k < K; ++k) std::fill(panel + k * kConvNR + (c1 - c0), panel + (k + 1) * kConvNR, 0.f);
-      }
-      float* out = y + (n * s.Cout + grp * s.Coutg) * L + l0;
-      gemm_packed_avx512(s.Coutg, t, K, ap + grp * mp * K * kConvMR, bp, out, L, false);
-      if (bias)
-        for (int64_t r = 0; r < s.Coutg; ++r) {
-          const float bv = bias[grp * s.Coutg + r];
-          float* o = out + r * L;
-          for (int64_t l = 0; l < t; ++l) o[l] += bv;
+        if (panel_im2col_ok(g)) {
+          im2col_panel48_avx512(xin, s.Cg, g, c0, c1, panel);
+        } else {
+          im2col_tile(xin, s.Cg, g, c0, c1, panel, kConvNR);
+          if (c1 - c0 < kConvNR)
+            for (int64_t k = 0; k < K; ++k) std::fill(panel + k * kConvNR + (c1 - c0), panel + (k + 1) * kConvNR, 0.f);
         }
+        gemm_packed_avx512(s.Coutg, c1 - c0, K, ap + grp * mp * K * kConvMR, panel, out + p * kConvNR, L, false,
+                           bias ? bias + grp * s.Coutg : nullptr);
+      }
     }
   });
 }
@@ -495,11 +550,6 @@ T sum_lanes(const T* acc) {
 // computed once per column chunk (masked lanes are never read, so the loads may start before a row or end past it).
 // Per output the sum is the same as the portable kernel's: init (bias), then the taps in row-major order.
 
-// Lanes l of a 16-lane run starting at column c that lie in [0, W).
-inline __mmask16 dw_in_mask(int64_t c, int64_t W) {
-  return __mmask16(lane_mask(W - c) & ~lane_mask(-c));
-}
-constexpr int64_t kDwMaxKw = 8;
 
 // out (Ho × Wo) (+)= Σ_ij taps[i·kw + j] · in(oh - ph + i, ow - pw + j) over an Hi × Wi plane (zero outside);
 // init: the starting value when not accumulating.
