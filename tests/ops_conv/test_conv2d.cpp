@@ -9,6 +9,9 @@
 #endif
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/conv2d.hpp>
 
@@ -257,6 +260,11 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"pointwise wide", {1, 40, 5, 70}, {20, 40, 1, 1}, true, {}});
   // Output rows of >= 16 columns: the forward's vectorised panel im2col (runs wrapping to the next output row,
   // borders as lane masks, dilation, row stride 2, rectangular kernels, a row of exactly 16).
+  // Stride 1 with padded rows of >= 16 runs the implicit GEMM (B read from a zero-padded input copy); K > 4096
+  // takes two K chunks there.
+  cs.push_back({"implicit GEMM K > 4096", {1, 460, 4, 18}, {9, 460, 3, 3}, true, {1, 1, 1, 1}});
+  cs.push_back({"implicit GEMM rows of 12, padded 16", {1, 3, 6, 12}, {4, 3, 5, 5}, true, {1, 2, 1, 1}});
+  cs.push_back({"implicit GEMM rows of 11, padded 17", {1, 2, 6, 11}, {3, 2, 7, 7}, false, {1, 3, 1, 1}});
   cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});
   cs.push_back({"panel im2col dilation 2 pad 2", {1, 3, 9, 29}, {4, 3, 3, 3}, true, {1, 2, 2, 1}});
   cs.push_back({"panel im2col stride (2,1) pad (1,0)", {1, 3, 11, 24}, {5, 3, 3, 3}, false, {{2, 1}, {1, 0}, 1, 1}});
@@ -288,8 +296,11 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
     }
     gatedrccb::detail::conv_avx512_enabled() = true;
     auto rv = ref.to_vector();
+    // fp32 rounding grows like the square root of the sum's length: the tolerance too, past K = 256.
+    const double K = double(c.w[1] * c.w[2] * c.w[3]), grow = std::max(1.0, std::sqrt(K / 256.0));
     for (int simd = 0; simd < 2; ++simd)
-      for (size_t i = 0; i < rv.size(); ++i) REQUIRE(res[simd][0][i] == doctest::Approx(rv[i]).epsilon(1e-5));
+      for (size_t i = 0; i < rv.size(); ++i)
+        REQUIRE(res[simd][0][i] == doctest::Approx(rv[i]).epsilon(1e-5 * grow));
     for (size_t k = 1; k < 3; ++k) {
       REQUIRE(res[0][k].size() == res[1][k].size());
       for (size_t i = 0; i < res[0][k].size(); ++i) REQUIRE(res[1][k][i] == doctest::Approx(res[0][k][i]).epsilon(1e-4));

@@ -97,7 +97,7 @@ inline bool& conv_avx512_enabled() {
 // (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the shared VM). 64-byte aligned.
 template <class T>
 T* conv_scratch(size_t n, int slot) {
-  thread_local std::vector<T> bufs[3];
+  thread_local std::vector<T> bufs[4];
   auto& b = bufs[slot];
   const size_t pad = 64 / sizeof(T);
   if (b.size() < n + pad) b.resize(n + pad);
@@ -297,6 +297,129 @@ inline void im2col_panel48_avx512(const float* x, int64_t nc, const Window2d& g,
       }
     }
   }
+}
+
+// ---- fp32 forward, stride 1: implicit GEMM over a zero-padded copy of the input ---------------------------------
+// With stride 1 and the input zero-padded to Hp × Wp, output (oh, ow) at the "padded position" q = oh·Wp + ow reads
+// tap (c, i, j) at xpad[c][q + i·dh·Wp + j·dw]: for every row k of the im2col matrix, 48 consecutive padded positions
+// are 48 consecutive floats of xpad. So the kernel loads B straight from xpad at a per-k offset (no im2col at all),
+// and computes the Wp - Wo junk columns per output row on the way (dropped at the store: lane masks map each
+// 16-lane run onto one or two output rows). Per output the sum runs over k in order, in chunks of kConvKCi (4096:
+// one chunk for every shape of the network; smaller chunks measured no faster, 1 thread) — a fixed order for any
+// thread count, but not the packed kernel's 256-chunks, so the two paths agree to rounding only.
+#ifndef GATEDRCCB_CONV_KCI
+#define GATEDRCCB_CONV_KCI 4096
+#endif
+constexpr int64_t kConvKCi = GATEDRCCB_CONV_KCI;
+struct ImplicitStoreMap {
+  int64_t oa[3] = {0, 0, 0}, ob[3] = {0, 0, 0};  // output offsets of lane 0 in each run's two parts
+  __mmask16 ma[3] = {0, 0, 0}, mb[3] = {0, 0, 0};
+};
+
+inline void conv_kernel_8x48_implicit(int64_t kc, const float* a, const float* bbase, const int64_t* off, float* c,
+                                      int64_t ldc, int64_t rows, const ImplicitStoreMap& sm, bool accumulate,
+                                      const float* rbias) {
+  __m512 acc[8][3];
+#pragma GCC unroll 8
+  for (int r = 0; r < 8; ++r) acc[r][0] = acc[r][1] = acc[r][2] = _mm512_setzero_ps();
+  for (int64_t k = 0; k < kc; ++k) {
+    const float* b = bbase + off[k];
+    const __m512 b0 = _mm512_loadu_ps(b), b1 = _mm512_loadu_ps(b + 16), b2 = _mm512_loadu_ps(b + 32);
+#pragma GCC unroll 8
+    for (int r = 0; r < 8; ++r) {
+      const __m512 av = _mm512_set1_ps(a[k * kConvMR + r]);
+      acc[r][0] = _mm512_fmadd_ps(av, b0, acc[r][0]);
+      acc[r][1] = _mm512_fmadd_ps(av, b1, acc[r][1]);
+      acc[r][2] = _mm512_fmadd_ps(av, b2, acc[r][2]);
+    }
+  }
+  for (int r = 0; r < 8; ++r) {
+    if (r >= rows) break;
+    float* cr = c + r * ldc;
+    for (int v = 0; v < 3; ++v) {
+      __m512 x = acc[r][v];
+      if (accumulate) {
+        __m512 old = _mm512_maskz_loadu_ps(sm.ma[v], cr + sm.oa[v]);
+        if (sm.mb[v]) old = _mm512_mask_loadu_ps(old, sm.mb[v], cr + sm.ob[v]);
+        x = _mm512_add_ps(old, x);
+      }
+      if (rbias) x = _mm512_add_ps(x, _mm512_set1_ps(rbias[r]));
+      if (sm.ma[v]) _mm512_mask_storeu_ps(cr + sm.oa[v], sm.ma[v], x);
+      if (sm.mb[v]) _mm512_mask_storeu_ps(cr + sm.ob[v], sm.mb[v], x);
+    }
+  }
+}
+
+inline bool implicit_forward_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  return g.sh == 1 && g.sw == 1 && g.W + 2 * g.pw >= 16 && g.Wo >= 1 && s.K >= 1;
+}
+
+// y = conv(x, w) + bias for stride 1 (implicit_forward_ok), w row-major Cout × K.
+inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
+                                         float* y) {
+  const Window2d& g = s.g;
+  const int64_t G = s.groups, K = s.K, taps = g.taps(), L = g.L();
+  const int64_t Hp = g.H + 2 * g.ph, Wp = g.W + 2 * g.pw, PP = Hp * Wp;
+  const int64_t slack = (g.kw - 1) * g.dw + 2 * kConvNR;  // reads past the last plane (junk lanes only)
+  float* xpad = conv_scratch<float>(size_t(s.N * s.C * PP + slack), 3);
+  parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t pl = b0; pl < b1; ++pl) {
+      float* d = xpad + pl * PP;
+      const float* src = x + pl * g.H * g.W;
+      std::fill_n(d, g.ph * Wp, 0.f);
+      for (int64_t h = 0; h < g.H; ++h) {
+        float* row = d + (g.ph + h) * Wp;
+        std::fill_n(row, g.pw, 0.f);
+        std::memcpy(row + g.pw, src + h * g.W, size_t(g.W) * sizeof(float));
+        std::fill_n(row + g.pw + g.W, g.pw, 0.f);
+      }
+      std::fill_n(d + (g.ph + g.H) * Wp, g.ph * Wp, 0.f);
+    }
+  });
+  std::fill_n(xpad + s.N * s.C * PP, slack, 0.f);
+  const int64_t mp = (s.Coutg + kConvMR - 1) / kConvMR;
+  float* ap = conv_scratch<float>(size_t(G * mp * K * kConvMR), 2);
+  for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
+  std::vector<int64_t> off(static_cast<size_t>(K));
+  for (int64_t c = 0; c < s.Cg; ++c)
+    for (int64_t i = 0; i < g.kh; ++i)
+      for (int64_t j = 0; j < g.kw; ++j) off[size_t((c * g.kh + i) * g.kw + j)] = c * PP + i * g.dh * Wp + j * g.dw;
+  (void)taps;
+  // Padded positions to compute: up to the last real output; tiles of whole panels, from the sizes only.
+  const int64_t Lp = (g.Ho - 1) * Wp + g.Wo;
+  const int64_t tp = (std::max<int64_t>(s.tile_cols(), kConvNR) + kConvNR - 1) / kConvNR * kConvNR;
+  const int64_t nt = (Lp + tp - 1) / tp;
+  parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
+      const int64_t q0 = ti * tp, q1 = std::min(Lp, q0 + tp);
+      const float* xg = xpad + (n * s.C + grp * s.Cg) * PP;
+      float* out = y + (n * s.Cout + grp * s.Coutg) * L;
+      const float* apg = ap + grp * mp * K * kConvMR;
+      for (int64_t P0 = q0; P0 < q1; P0 += kConvNR) {
+        ImplicitStoreMap sm;
+        for (int v = 0; v < 3; ++v) {
+          const int64_t pos = P0 + 16 * v;
+          if (pos >= q1) continue;
+          const __mmask16 live = lane_mask(q1 - pos);
+          const int64_t oh = pos / Wp, ow = pos - oh * Wp, na = std::min<int64_t>(16, Wp - ow);
+          sm.oa[v] = oh * g.Wo + ow;
+          sm.ma[v] = live & lane_mask(std::min(na, g.Wo - ow));
+          sm.ob[v] = (oh + 1) * g.Wo - na;
+          sm.mb[v] = live & __mmask16(~lane_mask(na)) & lane_mask(na + g.Wo);
+        }
+        for (int64_t d0 = 0; d0 < K; d0 += kConvKCi) {
+          const int64_t dc = std::min(kConvKCi, K - d0);
+          const bool last = d0 + dc == K;
+          for (int64_t q = 0; q < mp; ++q)
+            conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, xg + P0, off.data() + d0,
+                                      out + q * kConvMR * L, L, std::min(kConvMR, s.Coutg - q * kConvMR), sm, d0 > 0,
+                                      bias && last ? bias + grp * s.Coutg + q * kConvMR : nullptr);
+        }
+      }
+    }
+  });
 }
 
 inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias, float* y) {
@@ -909,7 +1032,10 @@ bool use_avx512_forward(const ConvSpec& s, const T* x, const T* w, const T* bias
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    conv_forward_avx512(s, x, w, bias, y);
+    if (implicit_forward_ok(s))
+      conv_forward_implicit_avx512(s, x, w, bias, y);
+    else
+      conv_forward_avx512(s, x, w, bias, y);
     return true;
   }
 #endif
