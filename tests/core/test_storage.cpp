@@ -22,7 +22,7 @@ TEST_CASE("large freed buffers are reused for the same rounded size and small on
   }
   CHECK(gatedrccb::large_block_cache_held() == size_t(6 * kMiB));
   {
-    auto other = Tensor<float>::empty({3 * kMiB / 4});  // 3 MiB: below the threshold, no effect
+    auto small = Tensor<float>::empty({100 * 1024 / 4});  // 100 KiB: below the threshold, not cached
     CHECK(gatedrccb::large_block_cache_held() == size_t(6 * kMiB));
     auto again = Tensor<float>::empty({(5 * kMiB + 4096) / 4});  // 5 MiB + 4 KiB: also 6 MiB
     CHECK(again.data() == first);
@@ -31,6 +31,15 @@ TEST_CASE("large freed buffers are reused for the same rounded size and small on
     CHECK(bigger.data() != reinterpret_cast<const double*>(first));
   }
   CHECK(gatedrccb::large_block_cache_held() == size_t(14 * kMiB));  // 6 + 8 MiB back in the cache
+  {
+    auto mid = Tensor<float>::empty({(kMiB + 1000) / 4});  // 1 MiB + 1000 B: rounded to 64 KiB, not to 2 MiB
+    CHECK(gatedrccb::large_block_cache_held() == size_t(14 * kMiB));
+    const float* p = mid.data();
+    mid = Tensor<float>();
+    CHECK(gatedrccb::large_block_cache_held() == size_t(14 * kMiB + kMiB + 64 * 1024));
+    auto again = Tensor<float>::empty({(kMiB + 60000) / 4});  // same 64 KiB-rounded size: the same block
+    CHECK(again.data() == p);
+  }
   gatedrccb::release_large_block_cache();
   CHECK(gatedrccb::large_block_cache_held() == 0);
   CHECK(gatedrccb::large_block_cache_limit() == limit);

@@ -1,13 +1,15 @@
 #pragma once
 // A shared, 64-byte-aligned buffer of n elements. Views share one Storage; it is freed with its last view.
 //
-// Large buffers (>= 4 MiB) are placed on 2 MiB boundaries with transparent huge pages advised, and recently freed
-// ones are kept in a small bounded cache for the next buffer of the same rounded size. Both are about this
+// Buffers of 256 KiB and more are rounded up (to 64 KiB, and from 4 MiB on to 2 MiB, placed on 2 MiB boundaries
+// with transparent huge pages advised), and recently freed ones are kept in a bounded cache for the next buffer of
+// the same rounded size. Both are about this
 // project's VMs, where touching a fresh page is expensive: glibc serves large blocks with a fresh mmap and unmaps
 // them on free, so every such tensor page-faults all its 4 KiB pages again (~50 µs each measured here: a 64 MiB
 // add ran at 0.3 GB/s instead of 8); huge pages fault 512× less often but the kernel still zeroes 2 MiB per fault
 // (clear_page was 9 % of a correlation forward+backward at C = 256, 96×128, which allocates four 12.6 MB tensors
-// per call). A training loop allocates the same sizes every step, so reuse removes both costs. The cache holds at
+// per call; below 4 MiB glibc's heap trimming made its 1.8 MB tensors fault again every call). A training loop
+// allocates the same sizes every step, so reuse removes both costs. The cache holds at
 // most set_large_block_cache_limit() bytes (default 256 MiB; 0 turns it off) and is shared by all threads.
 #include <cstdint>
 #include <cstdlib>
@@ -26,10 +28,11 @@ namespace gatedrccb {
 
 namespace detail {
 
-constexpr size_t kLargeBlock = size_t(4) << 20;  // from here on: 2 MiB alignment, huge pages, the cache
+constexpr size_t kCachedBlock = size_t(256) << 10;  // from here on: rounded to 64 KiB, cached when freed
+constexpr size_t kLargeBlock = size_t(4) << 20;     // from here on: rounded to and aligned on 2 MiB, huge pages
 constexpr size_t kHugePage = size_t(2) << 20;
 
-// Freed large blocks by exact (2 MiB-rounded) size, oldest first. Never destroyed: a tensor that outlives static
+// Freed blocks by exact (rounded) size, oldest first. Never destroyed: a tensor that outlives static
 // destruction may still return its block.
 class BlockCache {
  public:
@@ -108,7 +111,8 @@ class BlockCache {
 
 }  // namespace detail
 
-// Bytes of freed large buffers the library may keep for reuse (default 256 MiB; 0: free every buffer at once).
+// Bytes of freed buffers (of 256 KiB and more) the library may keep for reuse (default 256 MiB; 0: free every buffer
+// at once).
 inline void set_large_block_cache_limit(size_t bytes) { detail::BlockCache::get().set_limit(bytes); }
 inline size_t large_block_cache_limit() { return detail::BlockCache::get().limit(); }
 // Bytes currently held by that cache.
@@ -131,22 +135,23 @@ class Storage {
     size_t bytes = size_t(n) * sizeof(T);
     bytes = (bytes + alignment - 1) / alignment * alignment;  // aligned_alloc needs a multiple of the alignment
     size_t align = alignment;
-    if (bytes >= detail::kLargeBlock) {
-      align = detail::kHugePage;
-      bytes = (bytes + detail::kHugePage - 1) / detail::kHugePage * detail::kHugePage;
-      large_ = bytes;
+    if (bytes >= detail::kCachedBlock) {
+      const size_t unit = bytes >= detail::kLargeBlock ? detail::kHugePage : size_t(64) << 10;
+      if (unit == detail::kHugePage) align = detail::kHugePage;
+      bytes = (bytes + unit - 1) / unit * unit;
+      cached_ = bytes;
       data_ = static_cast<T*>(detail::BlockCache::get().take(bytes));
       if (data_) return;
     }
     data_ = static_cast<T*>(std::aligned_alloc(align, bytes));
     if (!data_) throw std::bad_alloc();
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-    if (large_) (void)madvise(data_, bytes, MADV_HUGEPAGE);  // advice only: failure changes nothing
+    if (align == detail::kHugePage) (void)madvise(data_, bytes, MADV_HUGEPAGE);  // advice only: failure changes nothing
 #endif
   }
   ~Storage() {
-    if (large_ && data_)
-      detail::BlockCache::get().give(data_, large_);
+    if (cached_ && data_)
+      detail::BlockCache::get().give(data_, cached_);
     else
       std::free(data_);
   }
@@ -160,7 +165,7 @@ class Storage {
  private:
   T* data_ = nullptr;
   int64_t n_ = 0;
-  size_t large_ = 0;  // rounded byte size of a large block (it goes back to the cache), else 0
+  size_t cached_ = 0;  // rounded byte size of a block that goes back to the cache, else 0
 };
 
 }  // namespace gatedrccb

@@ -50,7 +50,7 @@ namespace detail {
 // Per-thread scratch that survives calls. Fresh multi-megabyte buffers cost more in page faults than the
 // kernels themselves here (measured ~1600 faults, about half the forward time, at C = 256, 96×128), so
 // temporaries live in these; every use overwrites what it reads. Slots (per element type): 0-1 forward maps,
-// 2-4 and 8 block rows, 5-7 and 9 backward maps, 10-12 per-pixel values; int64 0-2 the gather's arrays.
+// 2-4, 8 and 13 block rows, 5-7, 9 and 14 backward maps, 10-12 per-pixel values; int64 0-2 the gather's arrays.
 template <class V>
 inline V* corr_scratch(int slot, size_t n) {
   thread_local std::vector<V> bufs[16];
@@ -80,33 +80,6 @@ inline T interp_dot_tail(const T* a, const T* const* b, const T* w, int64_t c0, 
   T s = T(0);
   for (int64_t c = c0; c < n; ++c) s += a[c] * (w[0] * b[0][c] + w[1] * b[1][c] + w[2] * b[2][c] + w[3] * b[3][c]);
   return s;
-}
-
-// The backward's work for one (pixel, candidate, group) in one pass over the channels:
-//   D_j += a[c] · b_j[c]                 (the four tap dot products; d out / d q follows from them and dw_j/dq)
-//   out[c] += Σ_j s_j b_j[c]             (the left gradient, s_j = w_j · dL/dout / C_g)
-// D: four vectors of lane partials (first nv·L channels); the tail from c = nv·L goes to Dt[4] in scalar.
-template <class T, bool WithD, bool WithOut>
-inline void interp_grad(const T* a, const T* const* b, const T* s, int64_t nv, int64_t n, Lanes<T>* D, T* Dt, T* out) {
-  constexpr int L = Lanes<T>::L;
-  Lanes<T> d0 = Lanes<T>::zero(), d1 = d0, d2 = d0, d3 = d0;
-  for (int64_t v = 0; v < nv; ++v) {
-    const int64_t c = v * L;
-    const Lanes<T> r0 = Lanes<T>::load(b[0] + c), r1 = Lanes<T>::load(b[1] + c), r2 = Lanes<T>::load(b[2] + c),
-                   r3 = Lanes<T>::load(b[3] + c);
-    if (WithD) {
-      const Lanes<T> av = Lanes<T>::load(a + c);
-      d0 += av * r0, d1 += av * r1, d2 += av * r2, d3 += av * r3;
-    }
-    if (WithOut) (Lanes<T>::load(out + c) + (s[0] * r0 + s[1] * r1 + s[2] * r2 + s[3] * r3)).store(out + c);
-  }
-  if (WithD) D[0] = d0, D[1] = d1, D[2] = d2, D[3] = d3;
-  T t0 = T(0), t1 = T(0), t2 = T(0), t3 = T(0);
-  for (int64_t c = nv * L; c < n; ++c) {
-    if (WithD) t0 += a[c] * b[0][c], t1 += a[c] * b[1][c], t2 += a[c] * b[2][c], t3 += a[c] * b[3][c];
-    if (WithOut) out[c] += s[0] * b[0][c] + s[1] * b[1][c] + s[2] * b[2][c] + s[3] * b[3][c];
-  }
-  Dt[0] = t0, Dt[1] = t1, Dt[2] = t2, Dt[3] = t3;
 }
 
 // Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto the pixels of an N×C×H×W
@@ -150,29 +123,32 @@ void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t G, int64_t H, int64
     }
   }
   start[targets] = total;
-  int64_t* from = corr_scratch<int64_t>(2, size_t(total));
-  T* coef = corr_scratch<T>(9, size_t(total * G));
+  // The sorted taps as indices e = 4·sample + tap only (a scattered write of 8 bytes each); a bucket's sources and
+  // coefficients are looked up when it is summed.
+  int64_t* order = corr_scratch<int64_t>(2, size_t(total));
   parallel_for(0, nb, 1, [&](int64_t b0, int64_t b1) {
-    T* cs = corr_scratch<T>(10, size_t(G));
     for (int64_t b = b0; b < b1; ++b) {
       int64_t* off = cnt + b * targets;
-      for (int64_t s = b * grain; s < std::min(S, (b + 1) * grain); ++s) {
-        const int64_t row = entry(s, cs);
-        for (int j = 0; j < 4; ++j) {
-          const int64_t t = tgt[4 * s + j];
-          if (t < 0) continue;
-          const int64_t i = off[t]++;
-          from[i] = row;
-          for (int64_t g = 0; g < G; ++g) coef[i * G + g] = wt[4 * s + j] * cs[g];
-        }
+      for (int64_t e = 4 * b * grain; e < 4 * std::min(S, (b + 1) * grain); ++e) {
+        const int64_t t = tgt[e];
+        if (t >= 0) order[off[t]++] = e;
       }
     }
   });
   parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
     T* buf = corr_scratch<T>(8, size_t(W * C));
+    T* cs = corr_scratch<T>(10, size_t(G));
     for (int64_t r = r0; r < r1; ++r) {
       for (int64_t x = 0; x < W; ++x) {
-        const int64_t t = r * W + x, i0 = start[t], i1 = start[t + 1];
+        const int64_t t = r * W + x, n_in = start[t + 1] - start[t], i0 = 0, i1 = n_in;
+        // This bucket's source rows and per-group coefficients, in bucket order.
+        int64_t* from = corr_scratch<int64_t>(3, size_t(std::max<int64_t>(n_in, 1)));
+        T* coef = corr_scratch<T>(9, size_t(std::max<int64_t>(n_in * G, 1)));
+        for (int64_t i = 0; i < n_in; ++i) {
+          const int64_t e = order[start[t] + i];
+          from[i] = entry(e / 4, cs);
+          for (int64_t g = 0; g < G; ++g) coef[i * G + g] = wt[e] * cs[g];
+        }
         T* out = buf + x * C;
         for (int64_t g = 0; g < G; ++g) {
           int64_t c = g * Cg;
@@ -204,43 +180,64 @@ void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t G, int64_t H, int64
   });
 }
 
-// Problem description shared by forward and backward.
+// n / d and n % d for 0 <= n < 2^52 by a double multiply and one correction step: an integer division by a
+// runtime divisor costs tens of cycles, and the gathers split an index per tap.
+struct FastDiv {
+  int64_t d;
+  double inv;
+  explicit FastDiv(int64_t divisor) : d(divisor), inv(1.0 / double(divisor)) {}
+  int64_t div(int64_t n, int64_t& rem) const {
+    int64_t q = int64_t(double(n) * inv);
+    rem = n - q * d;
+    if (rem < 0) --q, rem += d;
+    else if (rem >= d) ++q, rem -= d;
+    return q;
+  }
+};
+
+// Problem description shared by forward and backward; call init() once the sizes are set.
 struct CorrGeom {
   int64_t N, C, H, W, Hr, Wr, G, Cg, K, rows, cols, dil;
   bool has_off;
+  std::vector<int64_t> sx, sy;  // shift of candidate k, (dx, dy)·dilation (no division in the pixel loops)
+  void init() {
+    sx.resize(size_t(K)), sy.resize(size_t(K));
+    for (int64_t k = 0; k < K; ++k) sx[size_t(k)] = (k % cols - cols / 2) * dil, sy[size_t(k)] = (k / cols - rows / 2) * dil;
+  }
   int64_t P() const { return H * W; }
   int64_t Pr() const { return Hr * Wr; }
-  int64_t dx(int64_t k) const { return (k % cols - cols / 2) * dil; }
-  int64_t dy(int64_t k) const { return (k / cols - rows / 2) * dil; }
+  int64_t dx(int64_t k) const { return sx[size_t(k)]; }
+  int64_t dy(int64_t k) const { return sy[size_t(k)]; }
   int64_t row_grain() const { return std::max<int64_t>(1, 262144 / std::max<int64_t>(W * K * C, 1)); }
 };
 
-// Sample mode: bilinear taps of candidate k at pixel p of image n (indices into the channels-last right, rows).
+// Per-pixel maps (flow, offsets, the output's gradient) are read channels-last too (N×P×2, N×P×2K, N×P×G·K):
+// a pixel's values in NCHW are H·W elements apart, and with H·W·sizeof(T) a multiple of 4 KiB (96×128 floats is
+// 12 × 4 KiB) all of them map to one L1 set, so the 18 offset or 36 gradient planes evicted each other per pixel.
+
+// Sample mode: bilinear taps of candidate k at pixel (x, y) of image n, i = n·H·W + y·W + x (indices into the
+// channels-last right, rows).
 template <class T>
-inline void corr_sample_taps(const CorrGeom& g, const T* flow, const T* off, int64_t n, int64_t p, int64_t k,
-                             BilinearTaps<T>& tp) {
-  const int64_t P = g.P(), y = p / g.W, x = p % g.W;
-  T qx = T(x) + flow[(n * 2 + 0) * P + p] + T(g.dx(k));
-  T qy = T(y) + flow[(n * 2 + 1) * P + p] + T(g.dy(k));
+inline void corr_sample_taps(const CorrGeom& g, const T* flow, const T* off, int64_t i, int64_t x, int64_t y,
+                             int64_t k, BilinearTaps<T>& tp) {
+  T qx = T(x) + flow[2 * i] + T(g.dx(k));
+  T qy = T(y) + flow[2 * i + 1] + T(g.dy(k));
   if (g.has_off) {
-    qx += off[(n * 2 * g.K + 2 * k) * P + p];
-    qy += off[(n * 2 * g.K + 2 * k + 1) * P + p];
+    qx += off[(i * g.K + k) * 2];
+    qy += off[(i * g.K + k) * 2 + 1];
   }
   bilinear_taps(qx, qy, g.Hr, g.Wr, tp);
 }
 
-// WarpThenShift: taps of the warp at pixel p (q = p + flow(p) in an H×W right image).
+// WarpThenShift: taps of the warp at pixel (x, y), i as above (q = p + flow(p) in an H×W right image).
 template <class T>
-inline void corr_warp_taps(const CorrGeom& g, const T* flow, int64_t n, int64_t p, BilinearTaps<T>& tp) {
-  const int64_t P = g.P(), y = p / g.W, x = p % g.W;
-  bilinear_taps(T(x) + flow[(n * 2 + 0) * P + p], T(y) + flow[(n * 2 + 1) * P + p], g.Hr, g.Wr, tp);
+inline void corr_warp_taps(const CorrGeom& g, const T* flow, int64_t i, int64_t x, int64_t y, BilinearTaps<T>& tp) {
+  bilinear_taps(T(x) + flow[2 * i], T(y) + flow[2 * i + 1], g.Hr, g.Wr, tp);
 }
 
-// Pixel of the edge-replicated shift: clamp(p + shift_k).
-inline int64_t corr_shift_pixel(const CorrGeom& g, int64_t p, int64_t k) {
-  const int64_t y = std::clamp<int64_t>(p / g.W + g.dy(k), 0, g.H - 1);
-  const int64_t x = std::clamp<int64_t>(p % g.W + g.dx(k), 0, g.W - 1);
-  return y * g.W + x;
+// Pixel of the edge-replicated shift: clamp(p + shift_k), p = (x, y).
+inline int64_t corr_shift_pixel(const CorrGeom& g, int64_t x, int64_t y, int64_t k) {
+  return std::clamp<int64_t>(y + g.dy(k), 0, g.H - 1) * g.W + std::clamp<int64_t>(x + g.dx(k), 0, g.W - 1);
 }
 
 // Candidate taps of one pixel: the four tap vectors in the channels-last right (the zero vector outside) and the
@@ -252,9 +249,10 @@ struct CandTaps {
 };
 template <class T>
 inline void sample_candidates(const CorrGeom& g, const T* R, const T* zero, const T* F, const T* O, int64_t n,
-                              int64_t p, CandTaps<T>* ct) {
+                              int64_t x, int64_t y, CandTaps<T>* ct) {
+  const int64_t i = n * g.P() + y * g.W + x;
   for (int64_t k = 0; k < g.K; ++k) {
-    corr_sample_taps(g, F, O, n, p, k, ct[k].t);
+    corr_sample_taps(g, F, O, i, x, y, k, ct[k].t);
     for (int j = 0; j < 4; ++j) ct[k].r[j] = ct[k].t.idx[j] >= 0 ? R + (n * g.Pr() + ct[k].t.idx[j]) * g.C : zero;
   }
 }
@@ -266,6 +264,68 @@ inline Lanes<T> dot_lanes(const T* a, const T* b, int64_t nv) {
   Lanes<T> acc = Lanes<T>::zero();
   for (int64_t v = 0; v < nv; ++v) acc += Lanes<T>::load(a + v * L) * Lanes<T>::load(b + v * L);
   return acc;
+}
+
+// The backward's work for one pixel and group over NV whole vectors of channels [c0, c0 + NV·L), every candidate:
+//   D_{k,j} (+)= Σ_c a[c] · b_{k,j}[c]     (four tap dot products per candidate, as lane partials; first: assign)
+//   out[c]    += Σ_k Σ_j s_{k,j} b_{k,j}[c]  (the left gradient, s_{k,j} = w_{k,j} · dL/dout_{g,k} / C_g)
+// The NV vectors of a and of out stay in registers across the candidates; each tap vector is loaded once for
+// both sums. D_{k,j} is at D[k·ldd + j].
+template <class T, int NV, bool WithD, bool WithL>
+inline void grad_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, const T* s, Lanes<T>* D, int64_t ldd,
+                       bool first, T* out) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> av[NV], gv[NV];
+  for (int m = 0; m < NV; ++m) {
+    if (WithD) av[m] = Lanes<T>::load(a + c0 + m * L);
+    if (WithL) gv[m] = Lanes<T>::load(out + c0 + m * L);
+  }
+  for (int64_t k = 0; k < K; ++k) {
+    const T* const* r = ct[k].r;
+    for (int j = 0; j < 4; ++j) {
+      const T* rj = r[j] + c0;
+      const T sj = WithL ? s[4 * k + j] : T(0);
+      Lanes<T> d = Lanes<T>::zero();
+      for (int m = 0; m < NV; ++m) {
+        const Lanes<T> rv = Lanes<T>::load(rj + m * L);
+        if (WithD) d += av[m] * rv;
+        if (WithL) gv[m] += sj * rv;
+      }
+      if (WithD) D[k * ldd + j] = first ? d : D[k * ldd + j] + d;
+    }
+  }
+  if (WithL)
+    for (int m = 0; m < NV; ++m) gv[m].store(out + c0 + m * L);
+}
+
+// grad_chunk over channels [c0, c0 + n) of one pixel: whole vectors in chunks of 4, 2, 1 (D as lane partials), the
+// ragged rest in scalar (Dt). D_{k,j} is at D[k·ldd + j], its scalar part at Dt[k·ldd + j].
+template <class T, bool WithD, bool WithL>
+inline void tap_grads(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, int64_t n, const T* s, Lanes<T>* D,
+                      T* Dt, int64_t ldd, T* out) {
+  constexpr int L = Lanes<T>::L;
+  const int64_t nv = n / L;
+  int64_t v = 0;
+  for (; v + 4 <= nv; v += 4) grad_chunk<T, 4, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out);
+  if (nv - v >= 2) grad_chunk<T, 2, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out), v += 2;
+  if (nv - v >= 1) grad_chunk<T, 1, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out), v += 1;
+  if (WithD && nv == 0)
+    for (int64_t k = 0; k < K; ++k)
+      for (int j = 0; j < 4; ++j) D[k * ldd + j] = Lanes<T>::zero();
+  for (int64_t k = 0; k < K; ++k) {
+    T t[4] = {T(0), T(0), T(0), T(0)};
+    const T* const* b = ct[k].r;
+    for (int64_t c = c0 + nv * L; c < c0 + n; ++c) {
+      if (WithD)
+        for (int j = 0; j < 4; ++j) t[j] += a[c] * b[j][c];
+      if (WithL) {
+        const T* sj = s + 4 * k;
+        out[c] += sj[0] * b[0][c] + sj[1] * b[1][c] + sj[2] * b[2][c] + sj[3] * b[3][c];
+      }
+    }
+    if (WithD)
+      for (int j = 0; j < 4; ++j) Dt[k * ldd + j] = t[j];
+  }
 }
 
 // Forward of image rows [r0, r1) (r = n·H + y). Per pixel: the left vector (from the channels-last left Lc, or
@@ -285,17 +345,17 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
   Lanes<T>* acc = corr_scratch<Lanes<T>>(0, size_t(GK));
   T* sums = corr_scratch<T>(11, size_t(GK));
   T* tails = corr_scratch<T>(12, size_t(GK));
+  T* orow = corr_scratch<T>(13, size_t(W * GK));  // the row's outputs, channels-last
   std::fill_n(tails, GK, T(0));
   for (int64_t r = r0; r < r1; ++r) {
     const int64_t n = r / H, y = r % H;
     const T* lr = Lc ? Lc + (n * P + y * W) * C : lrow;
     if (!Lc) load_row_cl(left, lrow, C, H, W, n, y);
     for (int64_t x = 0; x < W; ++x) {
-      const int64_t p = y * W + x;
       const T* lp = lr + x * C;
-      if (sample) sample_candidates(g, R, zero, F, O, n, p, ct);
+      if (sample) sample_candidates(g, R, zero, F, O, n, x, y, ct);
       for (int64_t k = 0; k < K; ++k) {
-        const T* wq = sample ? nullptr : Wd + (n * P + corr_shift_pixel(g, p, k)) * C;
+        const T* wq = sample ? nullptr : Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
         for (int64_t gi = 0; gi < G; ++gi) {
           const T* a = lp + gi * Cg;
           if (sample) {
@@ -314,9 +374,10 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
         }
       }
       reduce_lanes(acc, GK, sums);
-      T* yp = Y + n * GK * P + p;
-      for (int64_t i = 0; i < GK; ++i) yp[i * P] = (sums[i] + tails[i]) / T(Cg);
+      for (int64_t i = 0; i < GK; ++i) orow[x * GK + i] = sums[i] + tails[i];
     }
+    for (int64_t i = 0; i < W * GK; ++i) orow[i] /= T(Cg);  // the means, one vector division per 16 outputs
+    store_row_nchw(orow, Y, GK, H, W, n, y);
   }
 }
 
@@ -324,10 +385,9 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
 // and the flow/offset gradients (WithD, from the four tap dot products D_j of every (candidate, group):
 // d out/d q = Σ_j (dw_j/dq) D_j / C_g), in the same sweep over the taps.
 template <class T, bool WithD, bool WithL>
-void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const T* F, const T* O, const T* GO,
+void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const T* F, const T* O, const T* GOc,
                                T* gleft, T* gflow, T* goff, int64_t r0, int64_t r1) {
-  constexpr int L = Lanes<T>::L;
-  const int64_t C = g.C, H = g.H, W = g.W, P = g.P(), K = g.K, G = g.G, Cg = g.Cg, GK = G * K, nv = Cg / L;
+  const int64_t C = g.C, H = g.H, W = g.W, P = g.P(), K = g.K, G = g.G, Cg = g.Cg, GK = G * K;
   T* zero = corr_scratch<T>(4, size_t(C));
   std::fill_n(zero, C, T(0));
   T* grow = corr_scratch<T>(3, size_t(W * C));
@@ -335,7 +395,10 @@ void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const
   Lanes<T>* D = corr_scratch<Lanes<T>>(1, size_t(4 * GK));
   T* Ds = corr_scratch<T>(11, size_t(4 * GK));
   T* Dt = corr_scratch<T>(12, size_t(4 * GK));
-  auto coef = [&](int64_t n, int64_t gi, int64_t k, int64_t p) { return GO[((n * G + gi) * K + k) * P + p] / T(Cg); };
+  T* orow = corr_scratch<T>(13, size_t(W * 2 * K));  // the row's offset gradients, channels-last
+  T* sk = corr_scratch<T>(10, size_t(4 * K));         // s_j = w_j · a_{g,k} of one group, all candidates
+  // GOc holds dL/dout / C_g (channels-last), i.e. a_{g,k}(p).
+  auto coef = [&](int64_t n, int64_t gi, int64_t k, int64_t p) { return GOc[(n * P + p) * GK + gi * K + k]; };
   for (int64_t r = r0; r < r1; ++r) {
     const int64_t n = r / H, y = r % H;
     if (WithL) std::fill_n(grow, W * C, T(0));
@@ -343,15 +406,15 @@ void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const
       const int64_t p = y * W + x;
       const T* lp = Lc + (n * P + p) * C;
       T* gl = grow + x * C;
-      sample_candidates(g, R, zero, F, O, n, p, ct);
-      for (int64_t k = 0; k < K; ++k)
-        for (int64_t gi = 0; gi < G; ++gi) {
+      sample_candidates(g, R, zero, F, O, n, x, y, ct);
+      for (int64_t gi = 0; gi < G; ++gi) {
+        const int64_t c0 = gi * Cg;
+        for (int64_t k = 0; k < K; ++k) {
           const T a = coef(n, gi, k, p);
-          const T* b[4] = {ct[k].r[0] + gi * Cg, ct[k].r[1] + gi * Cg, ct[k].r[2] + gi * Cg, ct[k].r[3] + gi * Cg};
-          const T s[4] = {ct[k].t.w[0] * a, ct[k].t.w[1] * a, ct[k].t.w[2] * a, ct[k].t.w[3] * a};
-          const int64_t i4 = 4 * (k * G + gi);
-          interp_grad<T, WithD, WithL>(lp + gi * Cg, b, s, nv, Cg, D + i4, Dt + i4, gl + gi * Cg);
+          for (int j = 0; j < 4; ++j) sk[4 * k + j] = ct[k].t.w[j] * a;
         }
+        tap_grads<T, WithD, WithL>(lp, ct, K, c0, Cg, sk, D + 4 * gi, Dt + 4 * gi, 4 * G, gl);
+      }
       if (!WithD) continue;
       reduce_lanes(D, 4 * GK, Ds);
       T gfx = T(0), gfy = T(0);
@@ -366,10 +429,8 @@ void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const
           gqx += a * (tp.dwx[0] * d0 + tp.dwx[1] * d1 + tp.dwx[2] * d2 + tp.dwx[3] * d3);
           gqy += a * (tp.dwy[0] * d0 + tp.dwy[1] * d1 + tp.dwy[2] * d2 + tp.dwy[3] * d3);
         }
-        if (goff) {
-          goff[(n * 2 * K + 2 * k) * P + p] = gqx;
-          goff[(n * 2 * K + 2 * k + 1) * P + p] = gqy;
-        }
+        orow[x * 2 * K + 2 * k] = gqx;
+        orow[x * 2 * K + 2 * k + 1] = gqy;
         gfx += gqx;
         gfy += gqy;
       }
@@ -379,6 +440,7 @@ void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const
       }
     }
     if (WithL) store_row_nchw(grow, gleft, C, H, W, n, y);
+    if (WithD && goff) store_row_nchw(orow, goff, 2 * K, H, W, n, y);
   }
 }
 
@@ -418,14 +480,20 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                         mode);
   const Shape& ls = left.shape();
   detail::CorrGeom geo{ls[0], ls[1], ls[2], ls[3], right.size(2), right.size(3), groups, ls[1] / groups,
-                       window.rows * window.cols, window.rows, window.cols, window.dilation, offsets.defined()};
+                       window.rows * window.cols, window.rows, window.cols, window.dilation, offsets.defined(), {}, {}};
+  geo.init();
   const int64_t N = geo.N, C = geo.C, H = geo.H, P = geo.P(), Pr = geo.Pr(), K = geo.K, G = geo.G;
   const bool sample = mode == CorrelationMode::Sample;
 
   Tensor<T> out = Tensor<T>::empty({N, G * K, H, geo.W});
   const Tensor<T> lt = left.detached_contiguous();
-  const Tensor<T> fl = flow.detached_contiguous();
-  const Tensor<T> of = offsets.defined() ? offsets.detached_contiguous() : Tensor<T>();
+  // Flow and offsets channels-last (N×P×2, N×P×2K; see corr_sample_taps).
+  Tensor<T> fl = Tensor<T>::empty({N, P, 2}), of;
+  detail::to_channels_last(flow.detached_contiguous().data(), fl.data(), N, 2, P);
+  if (offsets.defined()) {
+    of = Tensor<T>::empty({N, P, 2 * K});
+    detail::to_channels_last(offsets.detached_contiguous().data(), of.data(), N, 2 * K, P);
+  }
   // Channels-last right (N×P_r×C), randomly accessed by the taps. Left: when recording, a full channels-last copy
   // `lc` that the backward reuses (its left/flow pass and its right-gradient gather read whole pixel vectors);
   // otherwise transposed one row at a time into a block-local buffer (no full copy). In WarpThenShift `wc` holds
@@ -452,8 +520,8 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
     parallel_for(0, N * P, std::max<int64_t>(1, 8192 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
       detail::BilinearTaps<T> tp;
       for (int64_t i = a; i < b; ++i) {
-        const int64_t n = i / P, p = i % P;
-        detail::corr_warp_taps(geo, F, n, p, tp);
+        const int64_t n = i / P, p = i - n * P, y = p / geo.W;
+        detail::corr_warp_taps(geo, F, i, p - y * geo.W, y, tp);
         T* d = Wd + i * C;
         std::fill_n(d, C, T(0));
         for (int j = 0; j < 4; ++j) {
@@ -477,8 +545,12 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
         [geo, lc, rc, fl, of, wc, sample](const Tensor<T>& gout, const std::vector<bool>& need) {
           const int64_t N = geo.N, C = geo.C, H = geo.H, W = geo.W, P = geo.P(), Pr = geo.Pr(), K = geo.K,
                         G = geo.G, Cg = geo.Cg;
-          const Tensor<T> go = gout.detached_contiguous();
-          const T* GO = go.data();
+          // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g, channels-last (N×P×G·K; see corr_sample_taps).
+          T* GO = detail::corr_scratch<T>(14, size_t(N * P * G * K));
+          detail::to_channels_last(gout.detached_contiguous().data(), GO, N, G * K, P);
+          parallel_for(0, N * P * G * K, detail::kElemGrain, [&](int64_t a, int64_t b) {
+            for (int64_t i = a; i < b; ++i) GO[i] /= T(Cg);
+          });
           const T* R = rc.data();
           const T* F = fl.data();
           const T* O = of.defined() ? of.data() : nullptr;
@@ -488,7 +560,8 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
           if (need[2]) gflow = Tensor<T>::empty({N, 2, H, W});
           if (need[3]) goff = Tensor<T>::empty({N, 2 * K, H, W});
           // a_{g,k}(p) = dL/dout[g·K + k](p) / C_g
-          auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[((n * G + g) * K + k) * P + p] / T(Cg); };
+          auto coef = [&](int64_t n, int64_t g, int64_t k, int64_t p) { return GO[(n * P + p) * G * K + g * K + k]; };
+          const detail::FastDiv divK(K), divP(P), divW(W);
           const T* Lw = lc.data();
 
           if (sample) {
@@ -512,17 +585,19 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
               detail::gather_scatter<T>(
                   N * P * K, N, C, G, geo.Hr, geo.Wr, Lw, gright.data(),
                   [&](int64_t s, int64_t* tgt, T* w) {
-                    const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
+                    int64_t k, p, x;
+                    const int64_t np = divK.div(s, k), n = divP.div(np, p), y = divW.div(p, x);
                     detail::BilinearTaps<T> tp;
-                    detail::corr_sample_taps(geo, F, O, n, p, k, tp);
+                    detail::corr_sample_taps(geo, F, O, np, x, y, k, tp);
                     for (int j = 0; j < 4; ++j) {
                       tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
                       w[j] = tp.w[j];
                     }
                   },
                   [&](int64_t s, T* cs) {
-                    const int64_t k = s % K, np = s / K, n = np / P, p = np % P;
-                    for (int64_t g = 0; g < G; ++g) cs[g] = coef(n, g, k, p);
+                    int64_t k;
+                    const int64_t np = divK.div(s, k);
+                    for (int64_t g = 0; g < G; ++g) cs[g] = GO[np * G * K + g * K + k];
                     return np;
                   });
             }
@@ -539,7 +614,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                     const int64_t p = y * W + x;
                     T* gl = grow + x * C;
                     for (int64_t k = 0; k < K; ++k) {
-                      const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, p, k)) * C;
+                      const T* wq = Wd + (n * P + detail::corr_shift_pixel(geo, x, y, k)) * C;
                       for (int64_t g = 0; g < G; ++g) {
                         const T a = coef(n, g, k, p);
                         for (int64_t c = g * Cg; c < (g + 1) * Cg; ++c) gl[c] += a * wq[c];
@@ -585,8 +660,6 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                 // d warped(p) / d flow(p) = Σ_j (dw_j/dq) right[tap_j]: the four tap dot products with the warped
                 // map's gradient, reduced for a whole block of pixels at once.
                 parallel_for(0, N * P, std::max<int64_t>(1, 4096 / std::max<int64_t>(C, 1)), [&](int64_t a, int64_t b) {
-                  constexpr int Ln = detail::Lanes<T>::L;
-                  const int64_t nv = C / Ln;
                   detail::CandTaps<T>* ct = detail::corr_scratch<detail::CandTaps<T>>(0, size_t(b - a));
                   detail::Lanes<T>* D = detail::corr_scratch<detail::Lanes<T>>(1, size_t(4 * (b - a)));
                   T* Ds = detail::corr_scratch<T>(11, size_t(4 * (b - a)));
@@ -594,12 +667,13 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                   T* zero = detail::corr_scratch<T>(4, size_t(C));
                   std::fill_n(zero, C, T(0));
                   for (int64_t i = a; i < b; ++i) {
-                    const int64_t n = i / P, p = i % P;
+                    int64_t p, x;
+                    const int64_t n = divP.div(i, p), y = divW.div(p, x);
                     detail::CandTaps<T>& c = ct[i - a];
-                    detail::corr_warp_taps(geo, F, n, p, c.t);
+                    detail::corr_warp_taps(geo, F, i, x, y, c.t);
                     for (int j = 0; j < 4; ++j) c.r[j] = c.t.idx[j] >= 0 ? R + (n * Pr + c.t.idx[j]) * C : zero;
-                    detail::interp_grad<T, true, false>(GW + i * C, c.r, c.t.w, nv, C, D + 4 * (i - a),
-                                                        Dt + 4 * (i - a), nullptr);
+                    detail::tap_grads<T, true, false>(GW + i * C, &c, 1, 0, C, nullptr, D + 4 * (i - a),
+                                                      Dt + 4 * (i - a), 4, nullptr);
                   }
                   detail::reduce_lanes(D, 4 * (b - a), Ds);
                   for (int64_t i = a; i < b; ++i) {
@@ -617,9 +691,10 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                 detail::gather_scatter<T>(
                     N * P, N, C, 1, geo.Hr, geo.Wr, GW, gright.data(),
                     [&](int64_t s, int64_t* tgt, T* w) {
-                      const int64_t n = s / P, p = s % P;
+                      int64_t p, x;
+                      const int64_t n = divP.div(s, p), y = divW.div(p, x);
                       detail::BilinearTaps<T> tp;
-                      detail::corr_warp_taps(geo, F, n, p, tp);
+                      detail::corr_warp_taps(geo, F, s, x, y, tp);
                       for (int j = 0; j < 4; ++j) {
                         tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
                         w[j] = tp.w[j];
