@@ -260,9 +260,10 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"pointwise wide", {1, 40, 5, 70}, {20, 40, 1, 1}, true, {}});
   // Output rows of >= 16 columns: the forward's vectorised panel im2col (runs wrapping to the next output row,
   // borders as lane masks, dilation, row stride 2, rectangular kernels, a row of exactly 16).
-  // Stride 1 with padded rows of >= 16 runs the implicit GEMM (B read from a zero-padded input copy); K > 4096
-  // takes two K chunks there.
-  cs.push_back({"implicit GEMM K > 4096", {1, 460, 4, 18}, {9, 460, 3, 3}, true, {1, 1, 1, 1}});
+  // Stride 1 with padded rows of >= 16 runs the implicit GEMM (B read from a zero-padded input copy), in K chunks
+  // of 512·kw taps: three chunks for 3×3 with K = 4140, two for 5×1 with K = 550.
+  cs.push_back({"implicit GEMM 3x3 K = 4140", {1, 460, 4, 18}, {9, 460, 3, 3}, true, {1, 1, 1, 1}});
+  cs.push_back({"implicit GEMM 5x1 K = 550", {1, 110, 6, 17}, {4, 110, 5, 1}, true, {1, {2, 0}, 1, 1}});
   cs.push_back({"implicit GEMM rows of 12, padded 16", {1, 3, 6, 12}, {4, 3, 5, 5}, true, {1, 2, 1, 1}});
   cs.push_back({"implicit GEMM rows of 11, padded 17", {1, 2, 6, 11}, {3, 2, 7, 7}, false, {1, 3, 1, 1}});
   cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});

@@ -304,11 +304,13 @@ inline void im2col_panel48_avx512(const float* x, int64_t nc, const Window2d& g,
 // tap (c, i, j) at xpad[c][q + i·dh·Wp + j·dw]: for every row k of the im2col matrix, 48 consecutive padded positions
 // are 48 consecutive floats of xpad. So the kernel loads B straight from xpad at a per-k offset (no im2col at all),
 // and computes the Wp - Wo junk columns per output row on the way (dropped at the store: lane masks map each
-// 16-lane run onto one or two output rows). Per output the sum runs over k in order, in chunks of kConvKCi (4096:
-// one chunk for every shape of the network; smaller chunks measured no faster, 1 thread) — a fixed order for any
-// thread count, but not the packed kernel's 256-chunks, so the two paths agree to rounding only.
+// 16-lane run onto one or two output rows). Per output the sum runs over k in order, in chunks of 512 input rows
+// (512·kw taps: 3×3 128→128 is one chunk, 5×1 384→128 four; 1 thread, whole K ran 10-20 % faster than 256-tap
+// chunks on 3×3 but 30 % slower on 5×1) — a fixed order for any thread count, but not the packed kernel's
+// 256-chunks, so the two paths agree to rounding only.
+// K chunk of the implicit kernel, in input rows: kConvKCi · kw taps (the kw taps of a row share its cache lines).
 #ifndef GATEDRCCB_CONV_KCI
-#define GATEDRCCB_CONV_KCI 4096
+#define GATEDRCCB_CONV_KCI 512
 #endif
 constexpr int64_t kConvKCi = GATEDRCCB_CONV_KCI;
 struct ImplicitStoreMap {
@@ -390,6 +392,7 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   const int64_t Lp = (g.Ho - 1) * Wp + g.Wo;
   const int64_t tp = (std::max<int64_t>(s.tile_cols(), kConvNR) + kConvNR - 1) / kConvNR * kConvNR;
   const int64_t nt = (Lp + tp - 1) / tp;
+  const int64_t kc = kConvKCi * g.kw;
   parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
@@ -409,8 +412,8 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
           sm.ob[v] = (oh + 1) * g.Wo - na;
           sm.mb[v] = live & __mmask16(~lane_mask(na)) & lane_mask(na + g.Wo);
         }
-        for (int64_t d0 = 0; d0 < K; d0 += kConvKCi) {
-          const int64_t dc = std::min(kConvKCi, K - d0);
+        for (int64_t d0 = 0; d0 < K; d0 += kc) {
+          const int64_t dc = std::min(kc, K - d0);
           const bool last = d0 + dc == K;
           for (int64_t q = 0; q < mp; ++q)
             conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, xg + P0, off.data() + d0,
@@ -452,6 +455,40 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
       }
     }
   });
+}
+
+// Input gradient for stride 1 as a forward convolution through the implicit GEMM: gX = conv(gY, W') with
+// W'[c][o][i][j] = W[o][c][kh-1-i][kw-1-j] (input and output channels swapped per group, taps flipped) and padding
+// (k-1)·d - p. No col2im scatter, no column buffer, no zero fill of gX.
+inline bool implicit_backward_input_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  const int64_t ph = (g.kh - 1) * g.dh - g.ph, pw = (g.kw - 1) * g.dw - g.pw;
+  return g.sh == 1 && g.sw == 1 && ph >= 0 && pw >= 0 && g.Wo + 2 * pw >= 16;
+}
+
+inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
+  const Window2d& g = s.g;
+  const int64_t taps = g.taps(), G = s.groups;
+  ConvSpec t = s;
+  t.C = s.Cout, t.Cout = s.C, t.Cg = s.Coutg, t.Coutg = s.Cg, t.K = s.Coutg * taps;
+  t.pointwise = t.depthwise = false;
+  t.g.H = g.Ho, t.g.W = g.Wo, t.g.Ho = g.H, t.g.Wo = g.W;
+  t.g.ph = (g.kh - 1) * g.dh - g.ph, t.g.pw = (g.kw - 1) * g.dw - g.pw;
+  // Tiles as conv_spec would choose them for this convolution (sizes only).
+  const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(t.K, 1), 256, 2048);
+  t.rows_per_tile = std::clamp<int64_t>(cols / t.g.Wo, 1, std::max<int64_t>(t.g.Ho, 1));
+  t.tiles = (t.g.Ho + t.rows_per_tile - 1) / t.rows_per_tile;
+  thread_local std::vector<float> wt_buf;
+  if (wt_buf.size() < size_t(s.C * t.K)) wt_buf.resize(size_t(s.C * t.K));
+  float* wt = wt_buf.data();
+  for (int64_t grp = 0; grp < G; ++grp)
+    for (int64_t o = 0; o < s.Coutg; ++o)
+      for (int64_t c = 0; c < s.Cg; ++c) {
+        const float* src = w + ((grp * s.Coutg + o) * s.Cg + c) * taps;
+        float* dst = wt + (grp * s.Cg + c) * t.K + o * taps;
+        for (int64_t k = 0; k < taps; ++k) dst[k] = src[taps - 1 - k];
+      }
+  conv_forward_implicit_avx512(t, gy, wt, nullptr, gx);
 }
 
 // Input gradient, general path (see conv_backward_input_gemm): per (image, group, channel chunk) block,
@@ -1048,7 +1085,10 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    conv_backward_input_avx512(s, gy, w, gx);
+    if (implicit_backward_input_ok(s))
+      conv_backward_input_implicit_avx512(s, gy, w, gx);
+    else
+      conv_backward_input_avx512(s, gy, w, gx);
     return true;
   }
 #endif
