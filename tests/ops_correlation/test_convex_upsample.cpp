@@ -100,3 +100,37 @@ TEST_CASE("convex_upsample rejects bad arguments") {
   CHECK_GR_ERROR(gatedrccb::convex_upsample(TD::zeros({1, 2, 3, 4}), TD::zeros({1, 9, 3, 4}), 0), "convex_upsample:",
                  "factor");
 }
+
+TEST_CASE("convex_upsample's float exponential: within 3e-7 relative of std::exp, vector lanes and scalar tail alike") {
+  // Rows of 37: two 16-lane vectors and a scalar tail of 5 (with AVX-512), all scalar otherwise.
+  std::vector<float> m(37 * 200), mx(37 * 200, 0.0f), e(37 * 200);
+  for (size_t i = 0; i < m.size(); ++i) m[i] = -87.0f + 87.0f * float(i) / float(m.size() - 1);
+  double worst = 0;
+  for (int64_t r = 0; r < 200; ++r) gatedrccb::detail::softmax_exp_row(&m[size_t(r * 37)], &mx[size_t(r * 37)], &e[size_t(r * 37)], 37);
+  for (size_t i = 0; i < m.size(); ++i) {
+    const double want = std::exp(double(m[i]));
+    worst = std::max(worst, std::abs(double(e[i]) - want) / want);
+  }
+  CHECK(worst < 3e-7);
+  CHECK(worst > 0);  // it is an approximation, not std::exp
+}
+
+TEST_CASE("convex_upsample, float on a wide map (vector paths and tails) agrees with double: values and gradients") {
+  const int64_t f = 4, H = 3, W = 37;
+  TD flow = gradcheck::uniform({1, 2, H, W}, 61, -4, 4), mask = gradcheck::uniform({1, 9 * f * f, H, W}, 62, -3, 3);
+  TD cot = gradcheck::uniform({1, 2, f * H, f * W}, 63);
+  auto to_f = [](const TD& t) {
+    auto v = t.to_vector();
+    return Tensor<float>::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
+  };
+  TD a = flow.clone().requires_grad_(true), b = mask.clone().requires_grad_(true);
+  TD yd = gatedrccb::convex_upsample(a, b, f);
+  yd.backward(cot);
+  auto af = to_f(flow).requires_grad_(true), bf = to_f(mask).requires_grad_(true);
+  auto yf = gatedrccb::convex_upsample(af, bf, f);
+  yf.backward(to_f(cot));
+  CHECK(oracle::rel_err(yd, oracle::convex(flow, mask, f)) < 1e-13);
+  CHECK(oracle::rel_err(yf, yd) < 1e-5);
+  CHECK(oracle::rel_err(af.grad(), a.grad()) < 1e-5);
+  CHECK(oracle::rel_err(bf.grad(), b.grad()) < 1e-5);
+}
