@@ -264,6 +264,11 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   // of 512·kw taps: three chunks for 3×3 with K = 4140, two for 5×1 with K = 550.
   cs.push_back({"implicit GEMM 3x3 K = 4140", {1, 460, 4, 18}, {9, 460, 3, 3}, true, {1, 1, 1, 1}});
   cs.push_back({"implicit GEMM 5x1 K = 550", {1, 110, 6, 17}, {4, 110, 5, 1}, true, {1, {2, 0}, 1, 1}});
+  // Strided: the implicit GEMM over the phase (space-to-depth) copy of the padded input.
+  cs.push_back({"implicit GEMM stride 2 dilation 2, odd width", {1, 3, 13, 41}, {4, 3, 3, 3}, true, {2, 2, 2, 1}});
+  cs.push_back({"implicit GEMM 5x5 stride 3 pad 1", {1, 2, 10, 53}, {5, 2, 5, 5}, true, {3, 1, 1, 1}});
+  cs.push_back({"implicit GEMM stride (1,2) pad (0,3) 7x7", {1, 2, 9, 40}, {3, 2, 7, 7}, false, {{1, 2}, {0, 3}, 1, 1}});
+  cs.push_back({"implicit GEMM 7x7 stride 2 pad 3 (stem)", {1, 3, 21, 45}, {10, 3, 7, 7}, true, {2, 3, 1, 1}});
   cs.push_back({"implicit GEMM rows of 12, padded 16", {1, 3, 6, 12}, {4, 3, 5, 5}, true, {1, 2, 1, 1}});
   cs.push_back({"implicit GEMM rows of 11, padded 17", {1, 2, 6, 11}, {3, 2, 7, 7}, false, {1, 3, 1, 1}});
   cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});

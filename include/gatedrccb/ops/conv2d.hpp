@@ -352,44 +352,103 @@ inline void conv_kernel_8x48_implicit(int64_t kc, const float* a, const float* b
   }
 }
 
-inline bool implicit_forward_ok(const ConvSpec& s) {
-  const Window2d& g = s.g;
-  return g.sh == 1 && g.sw == 1 && g.W + 2 * g.pw >= 16 && g.Wo >= 1 && s.K >= 1;
+// Strides: the padded input is split into sh × sw phases, phase (a, b) holding xpad[sh·r + a][sw·col + b] as an
+// Hs × Ws plane; tap (i, j) of output (oh, ow) is then phase ((i·dh) % sh, (j·dw) % sw) at (oh + i·dh / sh,
+// ow + j·dw / sw), so the output rows again read consecutive floats (space-to-depth, no extra taps).
+struct ImplicitLayout {
+  int64_t Hs = 0, Ws = 0, PPs = 0, CP = 0;  // phase plane, and floats per channel (sh·sw phase planes)
+  int64_t Lp = 0;                           // padded positions to compute: up to the last real output
+  int64_t slack = 0;                        // floats read past the last channel (junk lanes only)
+};
+
+inline ImplicitLayout implicit_layout(const Window2d& g) {
+  ImplicitLayout l;
+  const int64_t Hp = g.H + 2 * g.ph, Wp = g.W + 2 * g.pw;
+  l.Hs = (Hp + g.sh - 1) / g.sh, l.Ws = (Wp + g.sw - 1) / g.sw, l.PPs = l.Hs * l.Ws, l.CP = g.sh * g.sw * l.PPs;
+  l.Lp = (g.Ho - 1) * l.Ws + g.Wo;
+  l.slack = (g.kw - 1) * g.dw + 2 * kConvNR;
+  return l;
 }
 
-// y = conv(x, w) + bias for stride 1 (implicit_forward_ok), w row-major Cout × K.
+inline bool implicit_forward_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  return (g.W + 2 * g.pw + g.sw - 1) / g.sw >= 16 && g.Wo >= 1 && s.K >= 1;
+}
+
+// The phase copy of nplanes input planes (H × W each) into xph (nplanes · CP floats + slack).
+inline void implicit_phase_copy(const Window2d& g, const ImplicitLayout& lay, const float* x, int64_t nplanes,
+                                float* xph) {
+  const int64_t Wp = g.W + 2 * g.pw;
+  parallel_for(0, nplanes, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t pl = b0; pl < b1; ++pl) {
+      const float* src = x + pl * g.H * g.W;
+      if (g.sh == 1 && g.sw == 1) {
+        float* d = xph + pl * lay.CP;
+        std::fill_n(d, g.ph * Wp, 0.f);
+        for (int64_t h = 0; h < g.H; ++h) {
+          float* row = d + (g.ph + h) * Wp;
+          std::fill_n(row, g.pw, 0.f);
+          std::memcpy(row + g.pw, src + h * g.W, size_t(g.W) * sizeof(float));
+          std::fill_n(row + g.pw + g.W, g.pw, 0.f);
+        }
+        std::fill_n(d + (g.ph + g.H) * Wp, lay.PPs - (g.ph + g.H) * Wp, 0.f);
+        continue;
+      }
+      for (int64_t a = 0; a < g.sh; ++a)
+        for (int64_t b = 0; b < g.sw; ++b) {
+          float* d = xph + pl * lay.CP + (a * g.sw + b) * lay.PPs;
+          for (int64_t r = 0; r < lay.Hs; ++r) {
+            const int64_t h = g.sh * r + a - g.ph;
+            float* row = d + r * lay.Ws;
+            if (h < 0 || h >= g.H) {
+              std::fill_n(row, lay.Ws, 0.f);
+              continue;
+            }
+            // Columns col with 0 <= sw·col + b - pw < W: [lo, hi); a branch-free strided copy in between.
+            const int64_t lo = std::min(lay.Ws, std::max<int64_t>(0, (g.pw - b + g.sw - 1) / g.sw));
+            const int64_t hi = std::max(lo, std::min(lay.Ws, (g.W - 1 + g.pw - b) / g.sw + 1));
+            const float* sr = src + h * g.W + b - g.pw;
+            std::fill_n(row, lo, 0.f);
+            if (g.sw == 2) {
+              for (int64_t col = lo; col < hi; ++col) row[col] = sr[2 * col];
+            } else {
+              for (int64_t col = lo; col < hi; ++col) row[col] = sr[g.sw * col];
+            }
+            std::fill_n(row + hi, lay.Ws - hi, 0.f);
+          }
+        }
+    }
+  });
+  std::fill_n(xph + nplanes * lay.CP, lay.slack, 0.f);
+}
+
+// off[k] for k = (c·kh + i)·kw + j: where tap k of padded position 0 lies in the phase copy of a group's channels.
+inline void implicit_offsets(const Window2d& g, const ImplicitLayout& lay, int64_t Cg, int64_t* off) {
+  for (int64_t c = 0; c < Cg; ++c)
+    for (int64_t i = 0; i < g.kh; ++i)
+      for (int64_t j = 0; j < g.kw; ++j) {
+        const int64_t a = i * g.dh, b = j * g.dw;
+        off[(c * g.kh + i) * g.kw + j] =
+            c * lay.CP + ((a % g.sh) * g.sw + b % g.sw) * lay.PPs + (a / g.sh) * lay.Ws + b / g.sw;
+      }
+}
+
+// y = conv(x, w) + bias (implicit_forward_ok), w row-major Cout × K.
 inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
                                          float* y) {
   const Window2d& g = s.g;
-  const int64_t G = s.groups, K = s.K, taps = g.taps(), L = g.L();
-  const int64_t Hp = g.H + 2 * g.ph, Wp = g.W + 2 * g.pw, PP = Hp * Wp;
-  const int64_t slack = (g.kw - 1) * g.dw + 2 * kConvNR;  // reads past the last plane (junk lanes only)
-  float* xpad = conv_scratch<float>(size_t(s.N * s.C * PP + slack), 3);
-  parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
-    for (int64_t pl = b0; pl < b1; ++pl) {
-      float* d = xpad + pl * PP;
-      const float* src = x + pl * g.H * g.W;
-      std::fill_n(d, g.ph * Wp, 0.f);
-      for (int64_t h = 0; h < g.H; ++h) {
-        float* row = d + (g.ph + h) * Wp;
-        std::fill_n(row, g.pw, 0.f);
-        std::memcpy(row + g.pw, src + h * g.W, size_t(g.W) * sizeof(float));
-        std::fill_n(row + g.pw + g.W, g.pw, 0.f);
-      }
-      std::fill_n(d + (g.ph + g.H) * Wp, g.ph * Wp, 0.f);
-    }
-  });
-  std::fill_n(xpad + s.N * s.C * PP, slack, 0.f);
+  const int64_t G = s.groups, K = s.K, L = g.L();
+  const ImplicitLayout lay = implicit_layout(g);
+  const int64_t Ws = lay.Ws;
+  float* xpad = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
+  implicit_phase_copy(g, lay, x, s.N * s.C, xpad);
   const int64_t mp = (s.Coutg + kConvMR - 1) / kConvMR;
   float* ap = conv_scratch<float>(size_t(G * mp * K * kConvMR), 2);
   for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
   std::vector<int64_t> off(static_cast<size_t>(K));
-  for (int64_t c = 0; c < s.Cg; ++c)
-    for (int64_t i = 0; i < g.kh; ++i)
-      for (int64_t j = 0; j < g.kw; ++j) off[size_t((c * g.kh + i) * g.kw + j)] = c * PP + i * g.dh * Wp + j * g.dw;
-  (void)taps;
-  // Padded positions to compute: up to the last real output; tiles of whole panels, from the sizes only.
-  const int64_t Lp = (g.Ho - 1) * Wp + g.Wo;
+  implicit_offsets(g, lay, s.Cg, off.data());
+  // Tiles of whole panels over the padded positions, from the sizes only.
+  const int64_t Lp = lay.Lp;
   const int64_t tp = (std::max<int64_t>(s.tile_cols(), kConvNR) + kConvNR - 1) / kConvNR * kConvNR;
   const int64_t nt = (Lp + tp - 1) / tp;
   const int64_t kc = kConvKCi * g.kw;
@@ -397,7 +456,7 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
       const int64_t q0 = ti * tp, q1 = std::min(Lp, q0 + tp);
-      const float* xg = xpad + (n * s.C + grp * s.Cg) * PP;
+      const float* xg = xpad + (n * s.C + grp * s.Cg) * lay.CP;
       float* out = y + (n * s.Cout + grp * s.Coutg) * L;
       const float* apg = ap + grp * mp * K * kConvMR;
       for (int64_t P0 = q0; P0 < q1; P0 += kConvNR) {
@@ -406,7 +465,7 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
           const int64_t pos = P0 + 16 * v;
           if (pos >= q1) continue;
           const __mmask16 live = lane_mask(q1 - pos);
-          const int64_t oh = pos / Wp, ow = pos - oh * Wp, na = std::min<int64_t>(16, Wp - ow);
+          const int64_t oh = pos / Ws, ow = pos - oh * Ws, na = std::min<int64_t>(16, Ws - ow);
           sm.oa[v] = oh * g.Wo + ow;
           sm.ma[v] = live & lane_mask(std::min(na, g.Wo - ow));
           sm.ob[v] = (oh + 1) * g.Wo - na;
