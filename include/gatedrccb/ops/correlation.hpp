@@ -82,73 +82,99 @@ inline T interp_dot_tail(const T* a, const T* const* b, const T* w, int64_t c0, 
   return s;
 }
 
-// Deterministic scatter-add as a gather. S samples, each with 4 bilinear taps onto the pixels of an N×C×H×W
-// result dst (NCHW). taps(s, tgt[4], w[4]) gives a sample's target pixels n·H·W + y·W + x (-1: none) and weights;
-// entry(s, coef[G]) its source row in `src` (channels-last rows of C values) and one coefficient per channel
-// group (G groups of C/G channels). Then
-//   dst[n, c, q] = Σ_{taps e of all samples onto q, increasing (sample, tap)} w_e · coef_{s(e)}[g(c)] · src[s(e)][c].
-// The taps are bucketed by target with a stable counting sort, itself parallel over fixed blocks of samples
-// (per-block counts, then per-block offsets in block order), so the order in every bucket is the same for any
-// thread count; then each block of dst rows sums its buckets into a channels-last row (register accumulators over
-// up to four vectors of channels) and writes it transposed.
-template <class T, class Taps, class Entry>
+// One sample of gather_scatter: a bilinear sample whose four taps are the 2×2 block with top-left corner (x0, y0)
+// of image n (tap j at (x0 + j % 2, y0 + j / 2), weight w[j]; taps outside the image are dropped), reading source
+// row `row`.
+template <class T>
+struct GatherSample {
+  int64_t n, x0, y0, row;
+  T w[4];
+};
+
+// Deterministic scatter-add as a gather. S samples (sample(s, gs, coef) fills gs and one coefficient per channel
+// group, G groups of C/G channels) add to the pixels of an N×C×H×W result dst (NCHW):
+//   dst[n, c, q] = Σ_{taps j of samples s onto q} w_j(s) · coef_s[g(c)] · src[row(s)][c],
+// src being channels-last rows of C values. The samples are bucketed by their top-left corner (one entry per
+// sample, corners from (-1, -1)) with a stable counting sort, itself parallel over fixed blocks of samples
+// (per-block counts, then per-block offsets in block order); the sort moves each sample's record (row, weights,
+// coefficients) to its bucket. A pixel q then reads the four buckets whose 2×2 blocks cover it, tap j from the
+// bucket at q - (j % 2, j / 2), in that order and in sample order within a bucket: the same for any thread count.
+// Each block of dst rows sums into a channels-last row (register accumulators over up to four vectors of
+// channels) and writes it transposed.
+template <class T, class Sample>
 void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t G, int64_t H, int64_t W, const T* src, T* dst,
-                    const Taps& taps, const Entry& entry) {
+                    const Sample& sample) {
   constexpr int L = Lanes<T>::L;
-  const int64_t targets = N * H * W, Cg = C / G;
+  const int64_t Hq = H + 1, Wq = W + 1, keys = N * Hq * Wq, Cg = C / G;
   const int64_t grain = std::max<int64_t>(8192, (S + 15) / 16), nb = num_blocks(0, S, grain);
-  int64_t* tgt = corr_scratch<int64_t>(0, size_t(4 * S));
-  T* wt = corr_scratch<T>(7, size_t(4 * S));
-  int64_t* cnt = corr_scratch<int64_t>(1, size_t(nb * targets + targets + 1));
-  int64_t* start = cnt + nb * targets;  // targets + 1 bucket starts
+  int64_t* key = corr_scratch<int64_t>(0, size_t(2 * S));  // key, row per sample
+  T* rec = corr_scratch<T>(7, size_t(S * (4 + G)));         // w[4], coef[G] per sample
+  int64_t* cnt = corr_scratch<int64_t>(1, size_t(nb * keys + keys + 1));
+  int64_t* start = cnt + nb * keys;  // keys + 1 bucket starts
   parallel_for(0, nb, 1, [&](int64_t b0, int64_t b1) {
+    GatherSample<T> gs;
     for (int64_t b = b0; b < b1; ++b) {
-      int64_t* c = cnt + b * targets;
-      std::fill_n(c, targets, int64_t(0));
+      int64_t* c = cnt + b * keys;
+      std::fill_n(c, keys, int64_t(0));
       for (int64_t s = b * grain; s < std::min(S, (b + 1) * grain); ++s) {
-        taps(s, tgt + 4 * s, wt + 4 * s);
-        for (int j = 0; j < 4; ++j)
-          if (tgt[4 * s + j] >= 0) ++c[tgt[4 * s + j]];
+        T* r = rec + s * (4 + G);
+        sample(s, gs, r + 4);
+        const bool in = gs.x0 >= -1 && gs.x0 < W && gs.y0 >= -1 && gs.y0 < H;
+        const int64_t k = in ? (gs.n * Hq + gs.y0 + 1) * Wq + gs.x0 + 1 : -1;
+        key[2 * s] = k, key[2 * s + 1] = gs.row;
+        for (int j = 0; j < 4; ++j) r[j] = gs.w[j];
+        if (k >= 0) ++c[k];
       }
     }
   });
   // Bucket starts, and each block's first slot in every bucket (cnt becomes offsets).
   int64_t total = 0;
-  for (int64_t t = 0; t < targets; ++t) {
+  for (int64_t t = 0; t < keys; ++t) {
     start[t] = total;
     for (int64_t b = 0; b < nb; ++b) {
-      const int64_t k = cnt[b * targets + t];
-      cnt[b * targets + t] = total;
+      const int64_t k = cnt[b * keys + t];
+      cnt[b * keys + t] = total;
       total += k;
     }
   }
-  start[targets] = total;
-  // The sorted taps as indices e = 4·sample + tap only (a scattered write of 8 bytes each); a bucket's sources and
-  // coefficients are looked up when it is summed.
-  int64_t* order = corr_scratch<int64_t>(2, size_t(total));
+  start[keys] = total;
+  int64_t* srow = corr_scratch<int64_t>(2, size_t(total));
+  T* srec = corr_scratch<T>(9, size_t(total * (4 + G)));
   parallel_for(0, nb, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t b = b0; b < b1; ++b) {
-      int64_t* off = cnt + b * targets;
-      for (int64_t e = 4 * b * grain; e < 4 * std::min(S, (b + 1) * grain); ++e) {
-        const int64_t t = tgt[e];
-        if (t >= 0) order[off[t]++] = e;
+      int64_t* off = cnt + b * keys;
+      for (int64_t s = b * grain; s < std::min(S, (b + 1) * grain); ++s) {
+        const int64_t k = key[2 * s];
+        if (k < 0) continue;
+        const int64_t i = off[k]++;
+        srow[i] = key[2 * s + 1];
+        std::copy_n(rec + s * (4 + G), 4 + G, srec + i * (4 + G));
       }
     }
   });
   parallel_for(0, N * H, std::max<int64_t>(1, 16384 / std::max<int64_t>(W * C, 1)), [&](int64_t r0, int64_t r1) {
     T* buf = corr_scratch<T>(8, size_t(W * C));
-    T* cs = corr_scratch<T>(10, size_t(G));
     for (int64_t r = r0; r < r1; ++r) {
+      const int64_t n = r / H, y = r % H;
       for (int64_t x = 0; x < W; ++x) {
-        const int64_t t = r * W + x, n_in = start[t + 1] - start[t], i0 = 0, i1 = n_in;
-        // This bucket's source rows and per-group coefficients, in bucket order.
-        int64_t* from = corr_scratch<int64_t>(3, size_t(std::max<int64_t>(n_in, 1)));
-        T* coef = corr_scratch<T>(9, size_t(std::max<int64_t>(n_in * G, 1)));
-        for (int64_t i = 0; i < n_in; ++i) {
-          const int64_t e = order[start[t] + i];
-          from[i] = entry(e / 4, cs);
-          for (int64_t g = 0; g < G; ++g) coef[i * G + g] = wt[e] * cs[g];
+        // This pixel's taps from the four buckets, in order: source rows and per-group coefficients.
+        int64_t m = 0;
+        for (int j = 0; j < 4; ++j) {
+          const int64_t k = (n * Hq + y - j / 2 + 1) * Wq + x - j % 2 + 1;
+          m += start[k + 1] - start[k];
         }
+        int64_t* from = corr_scratch<int64_t>(3, size_t(std::max<int64_t>(m, 1)));
+        T* coef = corr_scratch<T>(10, size_t(std::max<int64_t>(m * G, 1)));
+        int64_t i1 = 0;
+        for (int j = 0; j < 4; ++j) {
+          const int64_t k = (n * Hq + y - j / 2 + 1) * Wq + x - j % 2 + 1;
+          for (int64_t e = start[k]; e < start[k + 1]; ++e, ++i1) {
+            const T* sr = srec + e * (4 + G);
+            from[i1] = srow[e];
+            for (int64_t g = 0; g < G; ++g) coef[i1 * G + g] = sr[j] * sr[4 + g];
+          }
+        }
+        const int64_t i0 = 0;
         T* out = buf + x * C;
         for (int64_t g = 0; g < G; ++g) {
           int64_t c = g * Cg;
@@ -582,24 +608,18 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
             }
             // Pass 2: right gradient, gathered per right pixel from the bucketed taps of all (n, p, k).
             if (need[1]) {
-              detail::gather_scatter<T>(
-                  N * P * K, N, C, G, geo.Hr, geo.Wr, Lw, gright.data(),
-                  [&](int64_t s, int64_t* tgt, T* w) {
-                    int64_t k, p, x;
-                    const int64_t np = divK.div(s, k), n = divP.div(np, p), y = divW.div(p, x);
-                    detail::BilinearTaps<T> tp;
-                    detail::corr_sample_taps(geo, F, O, np, x, y, k, tp);
-                    for (int j = 0; j < 4; ++j) {
-                      tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
-                      w[j] = tp.w[j];
-                    }
-                  },
-                  [&](int64_t s, T* cs) {
-                    int64_t k;
-                    const int64_t np = divK.div(s, k);
-                    for (int64_t g = 0; g < G; ++g) cs[g] = GO[np * G * K + g * K + k];
-                    return np;
-                  });
+              detail::gather_scatter<T>(N * P * K, N, C, G, geo.Hr, geo.Wr, Lw, gright.data(),
+                                        [&](int64_t s, detail::GatherSample<T>& gs, T* cs) {
+                                          int64_t k, p, x;
+                                          const int64_t np = divK.div(s, k);
+                                          gs.n = divP.div(np, p);
+                                          const int64_t y = divW.div(p, x);
+                                          detail::BilinearTaps<T> tp;
+                                          detail::corr_sample_taps(geo, F, O, np, x, y, k, tp);
+                                          gs.x0 = tp.x0, gs.y0 = tp.y0, gs.row = np;
+                                          for (int j = 0; j < 4; ++j) gs.w[j] = tp.w[j];
+                                          for (int64_t g = 0; g < G; ++g) cs[g] = GO[np * G * K + g * K + k];
+                                        });
             }
           } else {
             const T* Wd = wc.data();
@@ -688,22 +708,17 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                 });
               }
               if (need[1]) {
-                detail::gather_scatter<T>(
-                    N * P, N, C, 1, geo.Hr, geo.Wr, GW, gright.data(),
-                    [&](int64_t s, int64_t* tgt, T* w) {
-                      int64_t p, x;
-                      const int64_t n = divP.div(s, p), y = divW.div(p, x);
-                      detail::BilinearTaps<T> tp;
-                      detail::corr_warp_taps(geo, F, s, x, y, tp);
-                      for (int j = 0; j < 4; ++j) {
-                        tgt[j] = tp.idx[j] >= 0 ? n * Pr + tp.idx[j] : -1;
-                        w[j] = tp.w[j];
-                      }
-                    },
-                    [&](int64_t s, T* cs) {
-                      cs[0] = T(1);
-                      return s;
-                    });
+                detail::gather_scatter<T>(N * P, N, C, 1, geo.Hr, geo.Wr, GW, gright.data(),
+                                          [&](int64_t s, detail::GatherSample<T>& gs, T* cs) {
+                                            int64_t p, x;
+                                            gs.n = divP.div(s, p);
+                                            const int64_t y = divW.div(p, x);
+                                            detail::BilinearTaps<T> tp;
+                                            detail::corr_warp_taps(geo, F, s, x, y, tp);
+                                            gs.x0 = tp.x0, gs.y0 = tp.y0, gs.row = s;
+                                            for (int j = 0; j < 4; ++j) gs.w[j] = tp.w[j];
+                                            cs[0] = T(1);
+                                          });
               }
             }
           }

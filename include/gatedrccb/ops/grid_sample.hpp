@@ -49,6 +49,7 @@ inline T grid_unnormalize(T g, int64_t size, bool align_corners, PaddingMode pm,
 // outside), weights, and the weights' derivatives in x and y.
 template <class T>
 struct BilinearTaps {
+  int64_t x0, y0;  // top-left tap (-2, -2 for non-finite or far-away coordinates)
   int64_t idx[4];
   T w[4], dwx[4], dwy[4];
 };
@@ -62,6 +63,7 @@ inline void bilinear_taps(T x, T y, int64_t H, int64_t W, BilinearTaps<T>& t) {
   const bool finite = fx > T(-2) && fx < T(W + 1) && fy > T(-2) && fy < T(H + 1);
   const int64_t x0 = finite ? int64_t(fx) : -2, y0 = finite ? int64_t(fy) : -2;
   const int64_t xs[4] = {x0, x0 + 1, x0, x0 + 1}, ys[4] = {y0, y0, y0 + 1, y0 + 1};
+  t.x0 = x0, t.y0 = y0;
   t.w[0] = bx * by;
   t.w[1] = ax * by;
   t.w[2] = bx * ay;
