@@ -82,16 +82,19 @@ TEST_CASE("group_correlation agrees with the direct oracle (double 1e-13, float 
 
 // The kernels keep whole 512-bit vectors of a group's channels in accumulators and sum the ragged rest in scalar:
 // group sizes of whole vectors, of vectors plus a tail, and below one vector, for float (16 lanes) and double (8).
+// Widths 18 and 32: the gradient rows are written with streaming stores only where rows are 64-byte aligned (32).
 TEST_CASE("group_correlation: whole-vector groups, vectors plus a tail, more outputs than one reduction batch") {
   struct Big {
     int64_t C, groups;
     CorrelationWindow w;
   };
   uint64_t seed = 900;
-  for (const Big& b : {Big{64, 2, {1, 9, 1}}, Big{76, 2, {3, 3, 1}}, Big{40, 4, {3, 5, 1}}, Big{48, 1, {1, 5, 1}}}) {
+  for (const Big& b : {Big{64, 2, {1, 9, 1}}, Big{76, 2, {3, 3, 1}}, Big{40, 4, {3, 5, 1}}, Big{48, 1, {1, 5, 1}}})
+    for (int64_t W : {18, 32})  // NOLINT(readability-braces)
     for (auto mode : {CorrelationMode::Sample, CorrelationMode::WarpThenShift}) {
       const bool s = mode == CorrelationMode::Sample;
-      const int64_t N = 1, H = 3, W = 18, K = b.w.rows * b.w.cols, Hr = s ? 4 : H, Wr = s ? 17 : W;
+      const int64_t N = 1, H = 3, K = b.w.rows * b.w.cols, Hr = s ? 4 : H, Wr = s ? W - 1 : W;
+      CAPTURE(W);
       CAPTURE(b.C);
       CAPTURE(b.groups);
       CAPTURE(K);
@@ -127,7 +130,6 @@ TEST_CASE("group_correlation: whole-vector groups, vectors plus a tail, more out
         CHECK(oracle::rel_err(gf[i], gr[i]) < 2e-5);
       }
     }
-  }
 }
 
 TEST_CASE("group_correlation equals the composed reference: 1e-12 relative, and exactly on integers") {

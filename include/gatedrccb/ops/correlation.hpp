@@ -201,7 +201,7 @@ void gather_scatter(int64_t S, int64_t N, int64_t C, int64_t G, int64_t H, int64
           }
         }
       }
-      store_row_nchw(buf, dst, C, H, W, r / H, r % H);
+      store_row_nchw(buf, dst, C, H, W, r / H, r % H, true);
     }
   });
 }
@@ -465,7 +465,7 @@ void corr_backward_sample_rows(const CorrGeom& g, const T* Lc, const T* R, const
         gflow[(n * 2 + 1) * P + p] = gfy;
       }
     }
-    if (WithL) store_row_nchw(grow, gleft, C, H, W, n, y);
+    if (WithL) store_row_nchw(grow, gleft, C, H, W, n, y, true);
     if (WithD && goff) store_row_nchw(orow, goff, 2 * K, H, W, n, y);
   }
 }
@@ -641,7 +641,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
                       }
                     }
                   }
-                  detail::store_row_nchw(grow, gleft.data(), C, H, W, n, y);
+                  detail::store_row_nchw(grow, gleft.data(), C, H, W, n, y, true);
                 }
               });
             }

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "../core/parallel.hpp"
@@ -162,7 +163,8 @@ inline void transpose_tile(const T* src, int64_t lss, T* dst, int64_t lds, int64
 }
 #if GATEDRCCB_CORR_VEC
 // A full 16×16 float tile in registers: interleave pairs of rows (32-bit, then 64-bit), then gather the 128-bit
-// blocks.
+// blocks. Stream: non-temporal stores (dst rows 64-byte aligned), for results not read again soon.
+template <bool Stream = false>
 inline void transpose_tile16(const float* src, int64_t lss, float* dst, int64_t lds) {
   __m512 r[16], t[16];
   for (int i = 0; i < 16; ++i) r[i] = _mm512_loadu_ps(src + i * lss);
@@ -182,10 +184,14 @@ inline void transpose_tile16(const float* src, int64_t lss, float* dst, int64_t 
   for (int m = 0; m < 4; ++m) {
     const __m512 v = sh128<0x88>(r[m], r[4 + m]), w = sh128<0xDD>(r[m], r[4 + m]);
     const __m512 x = sh128<0x88>(r[8 + m], r[12 + m]), y = sh128<0xDD>(r[8 + m], r[12 + m]);
-    _mm512_storeu_ps(dst + (0 + m) * lds, sh128<0x88>(v, x));
-    _mm512_storeu_ps(dst + (8 + m) * lds, sh128<0xDD>(v, x));
-    _mm512_storeu_ps(dst + (4 + m) * lds, sh128<0x88>(w, y));
-    _mm512_storeu_ps(dst + (12 + m) * lds, sh128<0xDD>(w, y));
+    const __m512 o0 = sh128<0x88>(v, x), o8 = sh128<0xDD>(v, x), o4 = sh128<0x88>(w, y), o12 = sh128<0xDD>(w, y);
+    if (Stream) {
+      _mm512_stream_ps(dst + (0 + m) * lds, o0), _mm512_stream_ps(dst + (8 + m) * lds, o8);
+      _mm512_stream_ps(dst + (4 + m) * lds, o4), _mm512_stream_ps(dst + (12 + m) * lds, o12);
+    } else {
+      _mm512_storeu_ps(dst + (0 + m) * lds, o0), _mm512_storeu_ps(dst + (8 + m) * lds, o8);
+      _mm512_storeu_ps(dst + (4 + m) * lds, o4), _mm512_storeu_ps(dst + (12 + m) * lds, o12);
+    }
   }
 }
 template <>
@@ -196,9 +202,30 @@ inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int
 }
 #endif
 
-// A rows × cols matrix (ld lss) transposed into dst (ld lds), tile by tile.
+// A rows × cols matrix (ld lss) transposed into dst (ld lds), tile by tile. stream: write full tiles with
+// non-temporal stores where dst allows it (float with AVX-512, 64-byte aligned rows), for outputs that are not read
+// again right away: it saves the read-for-ownership of every destination line.
 template <class T>
-inline void transpose_2d(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
+inline void transpose_2d(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols,
+                         bool stream = false) {
+#if GATEDRCCB_CORR_VEC
+  if (std::is_same<T, float>::value && stream && reinterpret_cast<uintptr_t>(dst) % 64 == 0 && lds % 16 == 0) {
+    const int64_t rf = rows / 16 * 16;
+    for (int64_t r0 = 0; r0 < rf; r0 += 16)
+      for (int64_t c0 = 0; c0 + 16 <= cols; c0 += 16)
+        transpose_tile16<true>(reinterpret_cast<const float*>(src) + r0 * lss + c0, lss,
+                               reinterpret_cast<float*>(dst) + c0 * lds + r0, lds);
+    _mm_sfence();
+    for (int64_t r0 = 0; r0 < rows; r0 += 16)
+      for (int64_t c0 = 0; c0 < cols; c0 += 16)
+        if (r0 >= rf || c0 + 16 > cols)
+          transpose_tile(src + r0 * lss + c0, lss, dst + c0 * lds + r0, lds, std::min<int64_t>(16, rows - r0),
+                         std::min<int64_t>(16, cols - c0));
+    return;
+  }
+#else
+  (void)stream;
+#endif
   for (int64_t r0 = 0; r0 < rows; r0 += 16)
     for (int64_t c0 = 0; c0 < cols; c0 += 16)
       transpose_tile(src + r0 * lss + c0, lss, dst + c0 * lds + r0, lds, std::min<int64_t>(16, rows - r0),
@@ -218,14 +245,14 @@ void to_channels_last(const T* src, T* dst, int64_t N, int64_t C, int64_t P) {
   });
 }
 
-// Row y of image n of an N×C×H×W array as a W×C channels-last row, and back.
+// Row y of image n of an N×C×H×W array as a W×C channels-last row, and back (stream: see transpose_2d).
 template <class T>
 void load_row_cl(const T* src, T* buf, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
   transpose_2d(src + n * C * H * W + y * W, H * W, buf, C, C, W);
 }
 template <class T>
-void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y) {
-  transpose_2d(buf, C, dst + n * C * H * W + y * W, H * W, W, C);
+void store_row_nchw(const T* buf, T* dst, int64_t C, int64_t H, int64_t W, int64_t n, int64_t y, bool stream = false) {
+  transpose_2d(buf, C, dst + n * C * H * W + y * W, H * W, W, C, stream);
 }
 
 }  // namespace detail
