@@ -335,16 +335,19 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
                 }
     return gw;
   };
-  for (int simd = 1; simd >= 0; --simd) {
+  // Width 7: the im2col weight gradient; width 17 (padded rows of 19): the implicit one.
+  for (int simd = 1; simd >= 0; --simd)
+    for (int64_t W : {7, 17}) {
     CAPTURE(simd);
+    CAPTURE(W);
     gatedrccb::detail::conv_avx512_enabled() = simd == 1;
     gatedrccb::Generator g(21);
     for (int64_t N : {8, 10}) {
-      TF x = TF::randn({N, 5, 6, 7}, g), w = TF::randn({4, 5, 3, 3}, g).requires_grad_();
+      TF x = TF::randn({N, 5, 6, W}, g), w = TF::randn({4, 5, 3, 3}, g).requires_grad_();
       TF y = gatedrccb::conv2d(x, w, {}, 1, 1);
       TF gy = TF::randn(y.shape(), g);
       y.backward(gy);
-      auto ref = naive_gw(x.to_vector(), gy.to_vector(), N, 5, 4, 6, 7);
+      auto ref = naive_gw(x.to_vector(), gy.to_vector(), N, 5, 4, 6, W);
       auto got = w.grad().to_vector();
       REQUIRE(got.size() == ref.size());
       for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(1e-4));

@@ -585,10 +585,10 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
 // 16-lane vectors, MB·NB zmm accumulators each sum their lanes over the whole tile, and one fixed-order horizontal
 // sum per output ends the tile (the lane order depends only on the tile's size).
 
-// c[i·ldc + j] (+)= Σ_d a[i·lda + d] · b[j·ldb + d] for i < MB, j < NB, d < D.
+// c[i·ldc + j] (+)= Σ_d a[i·lda + d] · b[boff[j] + d] for i < MB, j < NB, d < D.
 template <int MB, int NB>
-inline void dot_block(const float* a, int64_t lda, const float* b, int64_t ldb, int64_t D, float* c, int64_t ldc,
-                      bool accumulate) {
+inline void dot_block(const float* a, int64_t lda, const float* b, const int64_t* boff, int64_t D, float* c,
+                      int64_t ldc, bool accumulate) {
   __m512 s[MB][NB];
 #pragma GCC unroll 4
   for (int i = 0; i < MB; ++i)
@@ -601,7 +601,7 @@ inline void dot_block(const float* a, int64_t lda, const float* b, int64_t ldb, 
     for (int i = 0; i < MB; ++i) av[i] = _mm512_loadu_ps(a + i * lda + d);
 #pragma GCC unroll 6
     for (int j = 0; j < NB; ++j) {
-      __m512 bv = _mm512_loadu_ps(b + j * ldb + d);
+      __m512 bv = _mm512_loadu_ps(b + boff[j] + d);
       asm("" : "+v"(bv));  // one load into a register, not MB memory operands of the FMAs (load-port bound)
 #pragma GCC unroll 4
       for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
@@ -614,7 +614,7 @@ inline void dot_block(const float* a, int64_t lda, const float* b, int64_t ldb, 
     for (int i = 0; i < MB; ++i) av[i] = _mm512_maskz_loadu_ps(m, a + i * lda + d);
 #pragma GCC unroll 6
     for (int j = 0; j < NB; ++j) {
-      const __m512 bv = _mm512_maskz_loadu_ps(m, b + j * ldb + d);
+      const __m512 bv = _mm512_maskz_loadu_ps(m, b + boff[j] + d);
 #pragma GCC unroll 4
       for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
     }
@@ -628,7 +628,7 @@ inline void dot_block(const float* a, int64_t lda, const float* b, int64_t ldb, 
     }
 }
 
-using DotBlockFn = void (*)(const float*, int64_t, const float*, int64_t, int64_t, float*, int64_t, bool);
+using DotBlockFn = void (*)(const float*, int64_t, const float*, const int64_t*, int64_t, float*, int64_t, bool);
 template <int MB>
 inline DotBlockFn dot_block_for(int64_t nb) {
   switch (nb) {
@@ -649,16 +649,16 @@ inline DotBlockFn dot_block_for(int64_t mb, int64_t nb) {
   }
 }
 
-// C (M × N, ld ldc) (+)= A (M × D, ld lda) · B (N × D, ld ldb)ᵀ: blocks of 6 rows of B (kept in L1) outer, blocks of
-// 4 rows of A inner.
+// C (M × N, ld ldc) (+)= A (M × D, ld lda) · Bᵀ, row j of B (D floats) at b + boff[j]: blocks of 6 rows of B (kept
+// in L1) outer, blocks of 4 rows of A inner.
 inline void gemm_nt_dot_avx512(int64_t M, int64_t N, int64_t D, const float* a, int64_t lda, const float* b,
-                               int64_t ldb, float* c, int64_t ldc, bool accumulate) {
+                               const int64_t* boff, float* c, int64_t ldc, bool accumulate) {
   constexpr int64_t MB = 4, NB = 6;
   for (int64_t j = 0; j < N; j += NB) {
     const int64_t nb = std::min(NB, N - j);
     for (int64_t i = 0; i < M; i += MB) {
       const int64_t mb = std::min(MB, M - i);
-      dot_block_for(mb, nb)(a + i * lda, lda, b + j * ldb, ldb, D, c + i * ldc + j, ldc, accumulate);
+      dot_block_for(mb, nb)(a + i * lda, lda, b, boff + j, D, c + i * ldc + j, ldc, accumulate);
     }
   }
 }
@@ -677,6 +677,7 @@ inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, cons
   if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
   float* partial = partial_buf.data();
   parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
+    std::vector<int64_t> boff(static_cast<size_t>(K));
     for (int64_t blk = b0; blk < b1; ++blk) {
       float* acc = partial + blk * wsize;
       const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
@@ -694,9 +695,69 @@ inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, cons
           col = buf;
           ldb = t;
         }
+        for (int64_t k = 0; k < K; ++k) boff[size_t(k)] = k * ldb;
         for (int64_t grp = 0; grp < G; ++grp)
-          gemm_nt_dot_avx512(s.Coutg, K, t, gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, col + grp * K * ldb, ldb,
-                             acc + grp * s.Coutg * K, K, it != it0);
+          gemm_nt_dot_avx512(s.Coutg, K, t, gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, col + grp * K * ldb,
+                             boff.data(), acc + grp * s.Coutg * K, K, it != it0);
+      }
+    }
+  });
+  parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
+    for (int64_t i = a; i < b; ++i) {
+      float v = partial[i];
+      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[blk * wsize + i];
+      gw[i] = v;
+    }
+  });
+}
+// Weight gradient over the implicit layout (any stride): gW_g[o][k] = Σ_q gYp[o][q] · xph[q + off[k]] over the padded
+// positions q, gYp being gY spread onto them with zeros in the junk columns — the im2col rows are read in place.
+// Items of kWgTile positions per image, in blocks of consecutive items, one partial sum per block (in block order).
+#ifndef GATEDRCCB_CONV_WGT
+#define GATEDRCCB_CONV_WGT 1024
+#endif
+constexpr int64_t kWgTile = GATEDRCCB_CONV_WGT;
+
+inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
+  const Window2d& g = s.g;
+  const int64_t L = g.L(), G = s.groups, K = s.K;
+  const ImplicitLayout lay = implicit_layout(g);
+  float* xph = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
+  implicit_phase_copy(g, lay, x, s.N * s.C, xph);
+  const int64_t lda = (lay.Lp + 15) / 16 * 16;
+  thread_local std::vector<float> gyp_buf;
+  if (gyp_buf.size() < size_t(s.N * s.Cout * lda + 16)) gyp_buf.resize(size_t(s.N * s.Cout * lda + 16));
+  float* gyp = gyp_buf.data();
+  parallel_for(0, s.N * s.Cout, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t pl = b0; pl < b1; ++pl) {
+      float* d = gyp + pl * lda;
+      const float* src = gy + pl * L;
+      for (int64_t oh = 0; oh < g.Ho; ++oh) {
+        std::memcpy(d + oh * lay.Ws, src + oh * g.Wo, size_t(g.Wo) * sizeof(float));
+        if (oh + 1 < g.Ho) std::fill_n(d + oh * lay.Ws + g.Wo, lay.Ws - g.Wo, 0.f);
+      }
+      std::fill_n(d + lay.Lp, lda - lay.Lp, 0.f);
+    }
+  });
+  std::vector<int64_t> off(static_cast<size_t>(K));
+  implicit_offsets(g, lay, s.Cg, off.data());
+  const int64_t nt = (lay.Lp + kWgTile - 1) / kWgTile, items = s.N * nt;
+  const int64_t per = (items + 7) / 8;
+  const int64_t nblk = (items + per - 1) / per;
+  const int64_t wsize = s.Cout * K;
+  thread_local std::vector<float> partial_buf;
+  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
+  float* partial = partial_buf.data();
+  parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      float* acc = partial + blk * wsize;
+      const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
+      for (int64_t it = it0; it < it1; ++it) {
+        const int64_t n = it / nt, q0 = (it % nt) * kWgTile, t = std::min(lay.Lp, q0 + kWgTile) - q0;
+        for (int64_t grp = 0; grp < G; ++grp)
+          gemm_nt_dot_avx512(s.Coutg, K, t, gyp + (n * s.Cout + grp * s.Coutg) * lda + q0, lda,
+                             xph + (n * s.C + grp * s.Cg) * lay.CP + q0, off.data(), acc + grp * s.Coutg * K, K,
+                             it != it0);
       }
     }
   });
@@ -1159,7 +1220,10 @@ bool use_avx512_backward_weight(const ConvSpec& s, const T* gy, const T* x, T* g
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    conv_backward_weight_avx512(s, gy, x, gw);
+    if (implicit_forward_ok(s) && !s.pointwise)
+      conv_backward_weight_implicit_avx512(s, gy, x, gw);
+    else
+      conv_backward_weight_avx512(s, gy, x, gw);
     return true;
   }
 #endif
