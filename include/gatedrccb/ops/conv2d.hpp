@@ -3,11 +3,19 @@
 // stride / padding / dilation as Int2 pairs, groups. Output N×C_out×H_out×W_out,
 // H_out = (H + 2·ph - dh·(kh-1) - 1) / sh + 1 (floor), likewise W_out.
 //
-// Three kernels, one contract:
+// Portable kernels (double, and float without AVX-512), one contract:
 //  * pointwise (1×1, stride 1, no padding): the input planes already are the GEMM operand, Y_n = W · X_n;
 //  * depthwise (one input channel per group, e.g. MPViT's 3×3 depthwise convs): a direct kernel per plane;
 //  * general: im2col of a tile of output positions into a per-thread buffer, then one GEMM per tile
 //    (detail::gemm_serial, the library's deterministic GEMM).
+// fp32 with AVX-512 (conv_avx512_enabled(), on by default):
+//  * forward: an implicit GEMM, an 8×48 register kernel reading the im2col rows in place from a zero-padded
+//    (for strides: phase-split) copy of the input (conv_forward_implicit_avx512); output rows shorter than one
+//    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
+//  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel; strided: W_gᵀ · gY
+//    per channel chunk, then col2im;
+//  * weight gradient: dot products along the (padded) output positions, 4×6 outputs in registers, no packing;
+//  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
 // Determinism (ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
 // outputs per block; the weight gradient keeps one partial sum per block of (image, tile) items, combined in block
 // order; bias and depthwise weight gradients are computed per channel by one block each.
@@ -434,14 +442,19 @@ inline void implicit_offsets(const Window2d& g, const ImplicitLayout& lay, int64
 }
 
 // y = conv(x, w) + bias (implicit_forward_ok), w row-major Cout × K.
+// prepadded: x's phase copy already built for this layout (its slack at least this kernel's), or null.
 inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
-                                         float* y) {
+                                         float* y, const float* prepadded = nullptr) {
   const Window2d& g = s.g;
   const int64_t G = s.groups, K = s.K, L = g.L();
   const ImplicitLayout lay = implicit_layout(g);
   const int64_t Ws = lay.Ws;
-  float* xpad = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
-  implicit_phase_copy(g, lay, x, s.N * s.C, xpad);
+  const float* xpad = prepadded;
+  if (!xpad) {
+    float* buf = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
+    implicit_phase_copy(g, lay, x, s.N * s.C, buf);
+    xpad = buf;
+  }
   const int64_t mp = (s.Coutg + kConvMR - 1) / kConvMR;
   float* ap = conv_scratch<float>(size_t(G * mp * K * kConvMR), 2);
   for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
@@ -516,6 +529,13 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
   });
 }
 
+// Tiles as conv_spec chooses them (sizes only), for a spec built by hand.
+inline void set_default_tiles(ConvSpec& t) {
+  const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(t.K, 1), 256, 2048);
+  t.rows_per_tile = std::clamp<int64_t>(cols / std::max<int64_t>(t.g.Wo, 1), 1, std::max<int64_t>(t.g.Ho, 1));
+  t.tiles = (t.g.Ho + t.rows_per_tile - 1) / t.rows_per_tile;
+}
+
 // Input gradient for stride 1 as a forward convolution through the implicit GEMM: gX = conv(gY, W') with
 // W'[c][o][i][j] = W[o][c][kh-1-i][kw-1-j] (input and output channels swapped per group, taps flipped) and padding
 // (k-1)·d - p. No col2im scatter, no column buffer, no zero fill of gX.
@@ -533,10 +553,7 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
   t.pointwise = t.depthwise = false;
   t.g.H = g.Ho, t.g.W = g.Wo, t.g.Ho = g.H, t.g.Wo = g.W;
   t.g.ph = (g.kh - 1) * g.dh - g.ph, t.g.pw = (g.kw - 1) * g.dw - g.pw;
-  // Tiles as conv_spec would choose them for this convolution (sizes only).
-  const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(t.K, 1), 256, 2048);
-  t.rows_per_tile = std::clamp<int64_t>(cols / t.g.Wo, 1, std::max<int64_t>(t.g.Ho, 1));
-  t.tiles = (t.g.Ho + t.rows_per_tile - 1) / t.rows_per_tile;
+  set_default_tiles(t);
   thread_local std::vector<float> wt_buf;
   if (wt_buf.size() < size_t(s.C * t.K)) wt_buf.resize(size_t(s.C * t.K));
   float* wt = wt_buf.data();
@@ -548,6 +565,102 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
         for (int64_t k = 0; k < taps; ++k) dst[k] = src[taps - 1 - k];
       }
   conv_forward_implicit_avx512(t, gy, wt, nullptr, gx);
+}
+
+// Strided input gradient (dilation 1) by output phases: the pixels h = sh·u + a of gX receive only the kernel rows
+// i with (a + ph - i) ≡ 0 (mod sh), from gY row u + (a + ph - i) / sh; so each of the sh·sw phases of gX is a
+// stride-1 correlation of gY with a sub-kernel (every tap of W in exactly one phase, no zero taps), run through the
+// implicit GEMM on one shared padded copy of gY, then interleaved into gX.
+struct GradPhase {
+  int64_t n = 0, i0 = 0, base = 0;  // taps i0 + s·t, t < n; gY row u + base + t (per axis)
+};
+inline GradPhase grad_phase(int64_t a, int64_t p, int64_t k, int64_t st) {
+  GradPhase r;
+  r.i0 = -1;
+  for (int64_t i = 0; i < k; ++i)
+    if (((a + p - i) % st + st) % st == 0) {
+      if (r.i0 < 0) r.i0 = i;
+      ++r.n;
+    }
+  if (r.n > 0) r.base = (a + p - r.i0) / st - (r.n - 1);
+  return r;
+}
+
+inline bool phased_backward_input_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  return (g.sh > 1 || g.sw > 1) && g.dh == 1 && g.dw == 1 && g.sh <= g.kh && g.sw <= g.kw;
+}
+
+inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
+  const Window2d& g = s.g;
+  const int64_t taps = g.taps(), G = s.groups;
+  // One symmetric padding of gY that covers every phase: output u of a phase's conv sits at u + base + P.
+  int64_t P = 0, Pw = 0;
+  for (int64_t a = 0; a < g.sh; ++a) {
+    const GradPhase r = grad_phase(a, g.ph, g.kh, g.sh);
+    const int64_t hs = (g.H - a + g.sh - 1) / g.sh;
+    if (r.n > 0 && hs > 0) P = std::max({P, -r.base, hs + r.base + r.n - 1 - g.Ho});
+  }
+  for (int64_t b = 0; b < g.sw; ++b) {
+    const GradPhase r = grad_phase(b, g.pw, g.kw, g.sw);
+    const int64_t ws = (g.W - b + g.sw - 1) / g.sw;
+    if (r.n > 0 && ws > 0) Pw = std::max({Pw, -r.base, ws + r.base + r.n - 1 - g.Wo});
+  }
+  Window2d pg;  // the padded copy of gY shared by all phases (slack for the widest sub-kernel)
+  pg.H = g.Ho, pg.W = g.Wo, pg.kh = g.kh, pg.kw = g.kw, pg.ph = P, pg.pw = Pw;
+  pg.Ho = g.Ho + 2 * P - g.kh + 1, pg.Wo = g.Wo + 2 * Pw - g.kw + 1;
+  if (g.Wo + 2 * Pw < 16) return false;
+  const ImplicitLayout lay = implicit_layout(pg);
+  float* gyp = conv_scratch<float>(size_t(s.N * s.Cout * lay.CP + lay.slack), 3);
+  implicit_phase_copy(pg, lay, gy, s.N * s.Cout, gyp);
+  thread_local std::vector<float> wt_buf, out_buf;
+  if (wt_buf.size() < size_t(s.C * s.Coutg * taps)) wt_buf.resize(size_t(s.C * s.Coutg * taps));
+  const int64_t HW = g.H * g.W;
+  for (int64_t a = 0; a < g.sh; ++a)
+    for (int64_t b = 0; b < g.sw; ++b) {
+      const GradPhase ra = grad_phase(a, g.ph, g.kh, g.sh), rb = grad_phase(b, g.pw, g.kw, g.sw);
+      const int64_t hs = (g.H - a + g.sh - 1) / g.sh, ws = (g.W - b + g.sw - 1) / g.sw;
+      if (hs <= 0 || ws <= 0) continue;
+      if (ra.n == 0 || rb.n == 0) {  // no tap reaches these pixels
+        parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
+          for (int64_t pl = b0; pl < b1; ++pl)
+            for (int64_t u = 0; u < hs; ++u)
+              for (int64_t v = 0; v < ws; ++v) gx[pl * HW + (g.sh * u + a) * g.W + g.sw * v + b] = 0.f;
+        });
+        continue;
+      }
+      ConvSpec t = s;
+      t.C = s.Cout, t.Cout = s.C, t.Cg = s.Coutg, t.Coutg = s.Cg, t.K = s.Coutg * ra.n * rb.n;
+      t.pointwise = t.depthwise = false;
+      t.g = pg;
+      t.g.kh = ra.n, t.g.kw = rb.n;
+      t.g.Ho = g.Ho + 2 * P - ra.n + 1, t.g.Wo = g.Wo + 2 * Pw - rb.n + 1;
+      set_default_tiles(t);
+      float* wt = wt_buf.data();
+      for (int64_t grp = 0; grp < G; ++grp)
+        for (int64_t c = 0; c < s.Cg; ++c)
+          for (int64_t o = 0; o < s.Coutg; ++o)
+            for (int64_t ti = 0; ti < ra.n; ++ti)
+              for (int64_t si = 0; si < rb.n; ++si) {
+                const int64_t i = ra.i0 + g.sh * (ra.n - 1 - ti), j = rb.i0 + g.sw * (rb.n - 1 - si);
+                wt[((grp * s.Cg + c) * s.Coutg + o) * ra.n * rb.n + ti * rb.n + si] =
+                    w[((grp * s.Coutg + o) * s.Cg + c) * taps + i * g.kw + j];
+              }
+      const int64_t Lo = t.g.Ho * t.g.Wo;
+      if (out_buf.size() < size_t(s.N * s.C * Lo)) out_buf.resize(size_t(s.N * s.C * Lo));
+      float* out = out_buf.data();
+      conv_forward_implicit_avx512(t, gy, wt, nullptr, out, gyp);
+      const int64_t ua = ra.base + P, vb = rb.base + Pw;
+      parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
+        for (int64_t pl = b0; pl < b1; ++pl)
+          for (int64_t u = 0; u < hs; ++u) {
+            const float* src = out + pl * Lo + (u + ua) * t.g.Wo + vb;
+            float* dst = gx + pl * HW + (g.sh * u + a) * g.W + b;
+            for (int64_t v = 0; v < ws; ++v) dst[g.sw * v] = src[v];
+          }
+      });
+    }
+  return true;
 }
 
 // Input gradient, general path (see conv_backward_input_gemm): per (image, group, channel chunk) block,
@@ -1207,7 +1320,7 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
     if (!conv_avx512_enabled()) return false;
     if (implicit_backward_input_ok(s))
       conv_backward_input_implicit_avx512(s, gy, w, gx);
-    else
+    else if (!(phased_backward_input_ok(s) && conv_backward_input_phased_avx512(s, gy, w, gx)))
       conv_backward_input_avx512(s, gy, w, gx);
     return true;
   }
