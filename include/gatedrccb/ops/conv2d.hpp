@@ -448,6 +448,14 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   const Window2d& g = s.g;
   const int64_t G = s.groups, K = s.K, L = g.L();
   const ImplicitLayout lay = implicit_layout(g);
+  if (s.N > 1) {  // one image at a time: the padded copy (scratch kept per thread) stays one image large
+    ConvSpec one = s;
+    one.N = 1;
+    for (int64_t n = 0; n < s.N; ++n)
+      conv_forward_implicit_avx512(one, x + n * s.C * g.H * g.W, w, bias, y + n * s.Cout * L,
+                                   prepadded ? prepadded + n * s.C * lay.CP : nullptr);
+    return;
+  }
   const int64_t Ws = lay.Ws;
   const float* xpad = prepadded;
   if (!xpad) {
@@ -594,6 +602,15 @@ inline bool phased_backward_input_ok(const ConvSpec& s) {
 inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
   const Window2d& g = s.g;
   const int64_t taps = g.taps(), G = s.groups;
+  if (s.N > 1) {  // one image at a time (bounded scratch)
+    ConvSpec one = s;
+    one.N = 1;
+    for (int64_t n = 0; n < s.N; ++n)
+      if (!conv_backward_input_phased_avx512(one, gy + n * s.Cout * g.L(), w, gx + n * s.C * g.H * g.W)) {
+        if (n == 0) return false;  // (depends on the sizes only: never after the first image)
+      }
+    return true;
+  }
   // One symmetric padding of gY that covers every phase: output u of a phase's conv sits at u + base + P.
   int64_t P = 0, Pw = 0;
   for (int64_t a = 0; a < g.sh; ++a) {
@@ -835,6 +852,23 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
   const Window2d& g = s.g;
   const int64_t L = g.L(), G = s.groups, K = s.K;
   const ImplicitLayout lay = implicit_layout(g);
+  if (s.N > 1) {  // one image at a time (bounded scratch), the images' sums added in order
+    ConvSpec one = s;
+    one.N = 1;
+    thread_local std::vector<float> img_buf;
+    if (img_buf.size() < size_t(s.Cout * K)) img_buf.resize(size_t(s.Cout * K));
+    for (int64_t n = 0; n < s.N; ++n) {
+      float* dst = n == 0 ? gw : img_buf.data();
+      conv_backward_weight_implicit_avx512(one, gy + n * s.Cout * L, x + n * s.C * g.H * g.W, dst);
+      if (n > 0) {
+        const float* src = img_buf.data();
+        parallel_for(0, s.Cout * K, 4096, [&](int64_t a, int64_t b) {
+          for (int64_t i = a; i < b; ++i) gw[i] += src[i];
+        });
+      }
+    }
+    return;
+  }
   float* xph = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
   implicit_phase_copy(g, lay, x, s.N * s.C, xph);
   const int64_t lda = (lay.Lp + 15) / 16 * 16;
