@@ -59,22 +59,7 @@ inline V* corr_scratch(int slot, size_t n) {
   return b.data();
 }
 
-// Σ_{c<n} a[c] · (Σ_j w_j b_j[c]) over the first nv·L channels, as one vector of lane partial sums: a bilinear
-// sample of four tap vectors, dotted with a. Interpolating first keeps one accumulator per (candidate, group)
-// instead of four.
-template <class T>
-inline Lanes<T> interp_dot(const T* a, const T* const* b, const T* w, int64_t nv) {
-  constexpr int L = Lanes<T>::L;
-  Lanes<T> acc = Lanes<T>::zero();
-  for (int64_t v = 0; v < nv; ++v) {
-    const int64_t c = v * L;
-    const Lanes<T> i = (w[0] * Lanes<T>::load(b[0] + c) + w[1] * Lanes<T>::load(b[1] + c)) +
-                       (w[2] * Lanes<T>::load(b[2] + c) + w[3] * Lanes<T>::load(b[3] + c));
-    acc += Lanes<T>::load(a + c) * i;
-  }
-  return acc;
-}
-// The same over channels [c0, n), scalar (the ragged tail of a group).
+// Σ_{c0 <= c < n} a[c] · (Σ_j w_j b_j[c]) in scalar: the ragged tail of a group (fwd_chunk does whole vectors).
 template <class T>
 inline T interp_dot_tail(const T* a, const T* const* b, const T* w, int64_t c0, int64_t n) {
   T s = T(0);
@@ -354,6 +339,28 @@ inline void tap_grads(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, 
   }
 }
 
+// The forward's work for one pixel and group over NV whole vectors of channels [c0, c0 + NV·L), every candidate:
+// acc[k] (+)= Σ_c a[c] · Σ_j w_{k,j} b_{k,j}[c] as lane partials (first: assign). The NV vectors of a stay in
+// registers across the candidates, so each candidate costs its four tap loads per vector only (the loads, one
+// 512-bit vector per cycle here, bound this loop).
+template <class T, int NV>
+inline void fwd_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, Lanes<T>* acc, bool first) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> av[NV];
+  for (int m = 0; m < NV; ++m) av[m] = Lanes<T>::load(a + c0 + m * L);
+  for (int64_t k = 0; k < K; ++k) {
+    const T* const* r = ct[k].r;
+    const T* w = ct[k].t.w;
+    Lanes<T> s = Lanes<T>::zero();
+    for (int m = 0; m < NV; ++m) {
+      const int64_t c = c0 + m * L;
+      s += av[m] * ((w[0] * Lanes<T>::load(r[0] + c) + w[1] * Lanes<T>::load(r[1] + c)) +
+                    (w[2] * Lanes<T>::load(r[2] + c) + w[3] * Lanes<T>::load(r[3] + c)));
+    }
+    acc[k] = first ? s : acc[k] + s;
+  }
+}
+
 // Forward of image rows [r0, r1) (r = n·H + y). Per pixel: the left vector (from the channels-last left Lc, or
 // else a row of the NCHW left transposed into a block-local buffer, hot in L1), the
 // candidates' taps, one accumulator per (group, candidate) over the group's channels, then all G·K horizontal sums
@@ -379,16 +386,28 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
     if (!Lc) load_row_cl(left, lrow, C, H, W, n, y);
     for (int64_t x = 0; x < W; ++x) {
       const T* lp = lr + x * C;
-      if (sample) sample_candidates(g, R, zero, F, O, n, x, y, ct);
-      for (int64_t k = 0; k < K; ++k) {
-        const T* wq = sample ? nullptr : Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
+      if (sample) {
+        sample_candidates(g, R, zero, F, O, n, x, y, ct);
         for (int64_t gi = 0; gi < G; ++gi) {
-          const T* a = lp + gi * Cg;
-          if (sample) {
-            const T* b[4] = {ct[k].r[0] + gi * Cg, ct[k].r[1] + gi * Cg, ct[k].r[2] + gi * Cg, ct[k].r[3] + gi * Cg};
-            acc[gi * K + k] = interp_dot(a, b, ct[k].t.w, nv);
-            if (nv * L < Cg) tails[gi * K + k] = interp_dot_tail(a, b, ct[k].t.w, nv * L, Cg);
-          } else {
+          const int64_t c0 = gi * Cg;
+          int64_t v = 0;
+          for (; v + 4 <= nv; v += 4) fwd_chunk<T, 4>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0);
+          if (nv - v >= 2) fwd_chunk<T, 2>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0), v += 2;
+          if (nv - v >= 1) fwd_chunk<T, 1>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0), v += 1;
+          if (nv == 0)
+            for (int64_t k = 0; k < K; ++k) acc[gi * K + k] = Lanes<T>::zero();
+          if (nv * L < Cg)
+            for (int64_t k = 0; k < K; ++k) {
+              const T* b[4] = {ct[k].r[0] + c0, ct[k].r[1] + c0, ct[k].r[2] + c0, ct[k].r[3] + c0};
+              tails[gi * K + k] = interp_dot_tail(lp + c0, b, ct[k].t.w, nv * L, Cg);
+            }
+        }
+      }
+      if (!sample)
+        for (int64_t k = 0; k < K; ++k) {
+          const T* wq = Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
+          for (int64_t gi = 0; gi < G; ++gi) {
+            const T* a = lp + gi * Cg;
             const T* b = wq + gi * Cg;
             acc[gi * K + k] = dot_lanes(a, b, nv);
             if (nv * L < Cg) {
@@ -398,7 +417,6 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
             }
           }
         }
-      }
       reduce_lanes(acc, GK, sums);
       for (int64_t i = 0; i < GK; ++i) orow[x * GK + i] = sums[i] + tails[i];
     }
