@@ -18,17 +18,21 @@
 // contiguous C-vector, so the lookup is, per (pixel, candidate, group),
 //   out = (1/C_g) Σ_{c∈g} L[p,c] · (Σ_j w_j R[tap_j, c]),
 // with the left vector hot in L1 and consecutive pixels reusing the same right rows from L2. The transpose of
-// right costs one pass over it (~2.5 ms here at C = 256, 96×128), less than the strided gathers it removes.
-// The channel loops keep one vector accumulator per (candidate, group) and reduce all G·K of a pixel together
-// (correlation_kernels.hpp). The backward's left/flow/offset pass computes the four tap dot products
-// D_j = L[p]·R[tap_j] per (candidate, group), from which d out/d q = Σ_j (dw_j/dq)·D_j / C_g, and adds
-// (dL/dout / C_g)·Σ_j w_j R[tap_j] to the left gradient in the same sweep.
+// right costs one pass over it (~1.5 ms here at C = 256, 96×128, in 16×16 register tiles), less than the strided
+// gathers it removes. The channel loops are bound by loads (one 512-bit load per cycle on these machines), so a
+// chunk of up to four vectors of the left vector (and, in the backward, of its gradient) stays in registers
+// across all candidates and each candidate costs only its four tap loads; one vector accumulator per (candidate,
+// group) is kept and all G·K of a pixel are reduced together (correlation_kernels.hpp). The backward's
+// left/flow/offset pass computes the four tap dot products D_j = L[p]·R[tap_j] per (candidate, group), from which
+// d out/d q = Σ_j (dw_j/dq)·D_j / C_g, and adds (dL/dout / C_g)·Σ_j w_j R[tap_j] to the left gradient in the same
+// sweep. No integer division by a runtime value in the pixel loops (tens of cycles each): shifts come from a
+// table, and index splits in the gathers use FastDiv.
 //
 // Determinism: every output and every left/flow/offset gradient is written by the one block that owns its pixel.
 // The right gradient is a scatter (many (pixel, candidate, tap) hit one right pixel); it is done as a gather:
-// the taps are bucketed by their target right pixel with a stable counting sort (parallel over fixed blocks of
-// samples), and each right pixel then sums its bucket in that fixed order. No atomics; bitwise identical for any
-// thread count.
+// the bilinear samples are bucketed by their top-left tap with a stable counting sort (parallel over fixed blocks
+// of samples), and each right pixel then sums the four buckets that cover it in a fixed order (gather_scatter).
+// No atomics; bitwise identical for any thread count.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
