@@ -1352,7 +1352,7 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    if (implicit_backward_input_ok(s))
+    if (!s.pointwise && implicit_backward_input_ok(s))  // 1×1: copying gY costs more than the scatter it saves
       conv_backward_input_implicit_avx512(s, gy, w, gx);
     else if (!(phased_backward_input_ok(s) && conv_backward_input_phased_avx512(s, gy, w, gx)))
       conv_backward_input_avx512(s, gy, w, gx);
