@@ -11,8 +11,8 @@ constexpr int64_t kMiB = int64_t(1) << 20;
 
 TEST_CASE("large freed buffers are reused for the same rounded size and small ones are not cached") {
   gatedrccb::release_large_block_cache();
-  const size_t limit = gatedrccb::large_block_cache_limit();
-  REQUIRE(limit >= size_t(16 * kMiB));
+  const size_t limit = gatedrccb::large_block_cache_limit();  // 256 MiB, or 0 under AddressSanitizer
+  gatedrccb::set_large_block_cache_limit(size_t(256 * kMiB));
   const float* first = nullptr;
   {
     auto t = Tensor<float>::empty({5 * kMiB / 4});  // 5 MiB: rounded to 6 MiB
@@ -42,7 +42,8 @@ TEST_CASE("large freed buffers are reused for the same rounded size and small on
   }
   gatedrccb::release_large_block_cache();
   CHECK(gatedrccb::large_block_cache_held() == 0);
-  CHECK(gatedrccb::large_block_cache_limit() == limit);
+  CHECK(gatedrccb::large_block_cache_limit() == size_t(256 * kMiB));
+  gatedrccb::set_large_block_cache_limit(limit);
 }
 
 TEST_CASE("the cache stays within its limit, evicting the oldest blocks, and 0 turns it off") {
@@ -70,6 +71,8 @@ TEST_CASE("the cache stays within its limit, evicting the oldest blocks, and 0 t
 
 TEST_CASE("a reused block is a working buffer: zeros() and values are written, not inherited") {
   gatedrccb::release_large_block_cache();
+  const size_t limit = gatedrccb::large_block_cache_limit();
+  gatedrccb::set_large_block_cache_limit(size_t(256 * kMiB));
   {
     auto t = Tensor<float>::full({5 * kMiB / 4}, 7.0f);
     (void)t;
@@ -80,4 +83,5 @@ TEST_CASE("a reused block is a working buffer: zeros() and values are written, n
   CHECK(all_zero);
   CHECK(z.data()[z.numel() - 1] == 0.0f);
   CHECK(gatedrccb::large_block_cache_held() == 0);  // the zeros took the cached block
+  gatedrccb::set_large_block_cache_limit(limit);
 }

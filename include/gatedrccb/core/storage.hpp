@@ -10,7 +10,8 @@
 // (clear_page was 9 % of a correlation forward+backward at C = 256, 96×128, which allocates four 12.6 MB tensors
 // per call; below 4 MiB glibc's heap trimming made its 1.8 MB tensors fault again every call). A training loop
 // allocates the same sizes every step, so reuse removes both costs. The cache holds at
-// most set_large_block_cache_limit() bytes (default 256 MiB; 0 turns it off) and is shared by all threads.
+// most set_large_block_cache_limit() bytes (default 256 MiB, 0 under AddressSanitizer; 0 turns it off) and is
+// shared by all threads.
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -106,7 +107,21 @@ class BlockCache {
   };
   std::mutex m_;
   std::vector<Block> blocks_;
-  size_t held_ = 0, limit_ = size_t(256) << 20;
+  size_t held_ = 0, limit_ = default_limit();
+  // Off under AddressSanitizer, so that it sees every free (a cached block would hide a use after free).
+  static size_t default_limit() {
+#if defined(__SANITIZE_ADDRESS__)
+    return 0;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+    return 0;
+#else
+    return size_t(256) << 20;
+#endif
+#else
+    return size_t(256) << 20;
+#endif
+  }
 };
 
 }  // namespace detail
