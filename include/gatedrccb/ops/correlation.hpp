@@ -272,15 +272,6 @@ inline void sample_candidates(const CorrGeom& g, const T* R, const T* zero, cons
   }
 }
 
-// Σ_{c < nv·L} a[c]·b[c] as lane partials.
-template <class T>
-inline Lanes<T> dot_lanes(const T* a, const T* b, int64_t nv) {
-  constexpr int L = Lanes<T>::L;
-  Lanes<T> acc = Lanes<T>::zero();
-  for (int64_t v = 0; v < nv; ++v) acc += Lanes<T>::load(a + v * L) * Lanes<T>::load(b + v * L);
-  return acc;
-}
-
 // The backward's work for one pixel and group over NV whole vectors of channels [c0, c0 + NV·L), every candidate:
 //   D_{k,j} (+)= Σ_c a[c] · b_{k,j}[c]     (four tap dot products per candidate, as lane partials; first: assign)
 //   out[c]    += Σ_k Σ_j s_{k,j} b_{k,j}[c]  (the left gradient, s_{k,j} = w_{k,j} · dL/dout_{g,k} / C_g)
@@ -365,6 +356,19 @@ inline void fwd_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, 
   }
 }
 
+// The same for WarpThenShift: candidate k reads one vector of the warped map, wq[k].
+template <class T, int NV>
+inline void fwd_chunk_warp(const T* a, const T* const* wq, int64_t K, int64_t c0, Lanes<T>* acc, bool first) {
+  constexpr int L = Lanes<T>::L;
+  Lanes<T> av[NV];
+  for (int m = 0; m < NV; ++m) av[m] = Lanes<T>::load(a + c0 + m * L);
+  for (int64_t k = 0; k < K; ++k) {
+    Lanes<T> s = Lanes<T>::zero();
+    for (int m = 0; m < NV; ++m) s += av[m] * Lanes<T>::load(wq[k] + c0 + m * L);
+    acc[k] = first ? s : acc[k] + s;
+  }
+}
+
 // Forward of image rows [r0, r1) (r = n·H + y). Per pixel: the left vector (from the channels-last left Lc, or
 // else a row of the NCHW left transposed into a block-local buffer, hot in L1), the
 // candidates' taps, one accumulator per (group, candidate) over the group's channels, then all G·K horizontal sums
@@ -379,6 +383,7 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
   std::fill_n(zero, C, T(0));
   T* lrow = corr_scratch<T>(2, size_t(W * C));
   CandTaps<T>* ct = corr_scratch<CandTaps<T>>(0, size_t(K));
+  const T** wq = corr_scratch<const T*>(0, size_t(K));  // WarpThenShift: candidate k's vector of the warped map
   Lanes<T>* acc = corr_scratch<Lanes<T>>(0, size_t(GK));
   T* sums = corr_scratch<T>(11, size_t(GK));
   T* tails = corr_scratch<T>(12, size_t(GK));
@@ -407,20 +412,24 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
             }
         }
       }
-      if (!sample)
-        for (int64_t k = 0; k < K; ++k) {
-          const T* wq = Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
-          for (int64_t gi = 0; gi < G; ++gi) {
-            const T* a = lp + gi * Cg;
-            const T* b = wq + gi * Cg;
-            acc[gi * K + k] = dot_lanes(a, b, nv);
-            if (nv * L < Cg) {
+      if (!sample) {
+        for (int64_t k = 0; k < K; ++k) wq[k] = Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
+        for (int64_t gi = 0; gi < G; ++gi) {
+          const int64_t c0 = gi * Cg;
+          int64_t v = 0;
+          for (; v + 4 <= nv; v += 4) fwd_chunk_warp<T, 4>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0);
+          if (nv - v >= 2) fwd_chunk_warp<T, 2>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0), v += 2;
+          if (nv - v >= 1) fwd_chunk_warp<T, 1>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0), v += 1;
+          if (nv == 0)
+            for (int64_t k = 0; k < K; ++k) acc[gi * K + k] = Lanes<T>::zero();
+          if (nv * L < Cg)
+            for (int64_t k = 0; k < K; ++k) {
               T t = T(0);
-              for (int64_t c = nv * L; c < Cg; ++c) t += a[c] * b[c];
+              for (int64_t c = c0 + nv * L; c < c0 + Cg; ++c) t += lp[c] * wq[k][c];
               tails[gi * K + k] = t;
             }
-          }
         }
+      }
       reduce_lanes(acc, GK, sums);
       for (int64_t i = 0; i < GK; ++i) orow[x * GK + i] = sums[i] + tails[i];
     }
