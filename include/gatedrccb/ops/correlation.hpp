@@ -281,10 +281,12 @@ template <class T, int NV, bool WithD, bool WithL>
 inline void grad_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, const T* s, Lanes<T>* D, int64_t ldd,
                        bool first, T* out) {
   constexpr int L = Lanes<T>::L;
-  Lanes<T> av[NV], gv[NV];
+  // The left-gradient sums alternate between two register sets (taps 0, 1 and 2, 3): a chain of 2·K instead of
+  // 4·K dependent FMAs per vector.
+  Lanes<T> av[NV], gv[NV], gw[NV];
   for (int m = 0; m < NV; ++m) {
     if (WithD) av[m] = Lanes<T>::load(a + c0 + m * L);
-    if (WithL) gv[m] = Lanes<T>::load(out + c0 + m * L);
+    if (WithL) gv[m] = Lanes<T>::load(out + c0 + m * L), gw[m] = Lanes<T>::zero();
   }
   for (int64_t k = 0; k < K; ++k) {
     const T* const* r = ct[k].r;
@@ -295,13 +297,18 @@ inline void grad_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0,
       for (int m = 0; m < NV; ++m) {
         const Lanes<T> rv = Lanes<T>::load(rj + m * L);
         if (WithD) d += av[m] * rv;
-        if (WithL) gv[m] += sj * rv;
+        if (WithL) {
+          if (j < 2)
+            gv[m] += sj * rv;
+          else
+            gw[m] += sj * rv;
+        }
       }
       if (WithD) D[k * ldd + j] = first ? d : D[k * ldd + j] + d;
     }
   }
   if (WithL)
-    for (int m = 0; m < NV; ++m) gv[m].store(out + c0 + m * L);
+    for (int m = 0; m < NV; ++m) (gv[m] + gw[m]).store(out + c0 + m * L);
 }
 
 // grad_chunk over channels [c0, c0 + n) of one pixel: whole vectors in chunks of 4, 2, 1 (D as lane partials), the
