@@ -3,28 +3,23 @@
 // sanitizer report (UBSan: float-to-int casts of huge numbers), another exception (nlohmann's type_error) or a
 // stack overflow on deep nesting is a finding.
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
 #include <string>
-
-#include <unistd.h>
 
 #include <gatedrccb/data/own_layout.hpp>
 #include <gatedrccb/io/calibration.hpp>
 
+#include "fuzz_util.hpp"
+
 namespace {
 const std::string& input_path() {
-  static const std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") +
-                               "/gatedrccb_fuzz_calibration_" + std::to_string(getpid()) + ".json";
+  static const std::string p = fuzz::scratch_path("calibration", ".json");
   return p;
 }
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  std::FILE* f = std::fopen(input_path().c_str(), "wb");
-  if (!f) return 0;
-  if (size) std::fwrite(data, 1, size, f);
-  std::fclose(f);
+  if (!fuzz::write_file(input_path(), data, size)) return 0;
   try {
     const auto c = gatedrccb::io::load_calibration(input_path());
     for (const auto& [name, cam] : c.cameras)

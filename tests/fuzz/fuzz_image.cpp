@@ -3,29 +3,24 @@
 // the name only matters to error messages), the rest is the file. Only gatedrccb::Error may come out; a crash, a
 // sanitizer report, another exception or an allocation the file cannot back (-malloc_limit_mb) is a finding.
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
 #include <string>
 
-#include <unistd.h>
-
 #include <gatedrccb/io/image.hpp>
+
+#include "fuzz_util.hpp"
 
 namespace {
 std::string input_path(int kind) {
   static const char* ext[3] = {".png", ".tif", ".jpg"};
-  return std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") + "/gatedrccb_fuzz_image_" +
-         std::to_string(getpid()) + ext[kind];
+  return fuzz::scratch_path("image", ext[kind]);
 }
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   const std::string path = input_path(data[0] % 3);
-  std::FILE* f = std::fopen(path.c_str(), "wb");
-  if (!f) return 0;
-  if (size > 1) std::fwrite(data + 1, 1, size - 1, f);
-  std::fclose(f);
+  if (!fuzz::write_file(path, data + 1, size - 1)) return 0;
   try {
     const gatedrccb::io::ImageInfo info = gatedrccb::io::image_info(path);
     if (info.width < 1 || info.height < 1 || info.channels < 1) std::abort();

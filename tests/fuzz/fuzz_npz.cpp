@@ -2,18 +2,16 @@
 // is written to a file and read as float and as double, by key arr_0 and by listing its keys. The reader may only
 // throw gatedrccb::Error; anything else is a finding (see README.md). Needs zlib: link with -lz.
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
 #include <string>
 
-#include <unistd.h>
-
 #include <gatedrccb/data/npz.hpp>
+
+#include "fuzz_util.hpp"
 
 namespace {
 const std::string& input_path() {
-  static const std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") + "/gatedrccb_fuzz_npz_" +
-                               std::to_string(getpid()) + ".npz";
+  static const std::string p = fuzz::scratch_path("npz", ".npz");
   return p;
 }
 template <class T>
@@ -31,10 +29,7 @@ void read_as() {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  std::FILE* f = std::fopen(input_path().c_str(), "wb");
-  if (!f) return 0;
-  if (size) std::fwrite(data, 1, size, f);
-  std::fclose(f);
+  if (!fuzz::write_file(input_path(), data, size)) return 0;
   read_as<float>();
   read_as<double>();
   return 0;

@@ -3,18 +3,16 @@
 // library), an allocation the file cannot back (ASan's malloc limit) or a tensor whose size disagrees with its shape
 // is a finding. See README.md.
 #include <cstdint>
-#include <cstdio>
 #include <cstdlib>
 #include <string>
 
-#include <unistd.h>
-
 #include <gatedrccb/io/safetensors.hpp>
+
+#include "fuzz_util.hpp"
 
 namespace {
 const std::string& input_path() {
-  static const std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") +
-                               "/gatedrccb_fuzz_safetensors_" + std::to_string(getpid()) + ".safetensors";
+  static const std::string p = fuzz::scratch_path("safetensors", ".safetensors");
   return p;
 }
 template <class T>
@@ -32,10 +30,7 @@ void read_as() {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  std::FILE* f = std::fopen(input_path().c_str(), "wb");
-  if (!f) return 0;
-  if (size) std::fwrite(data, 1, size, f);
-  std::fclose(f);
+  if (!fuzz::write_file(input_path(), data, size)) return 0;
   read_as<float>();
   read_as<double>();
   return 0;

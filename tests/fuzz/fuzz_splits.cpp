@@ -17,11 +17,12 @@
 #include <gatedrccb/data/gated_stereo.hpp>
 #include <gatedrccb/data/own_layout.hpp>
 
+#include "fuzz_util.hpp"
+
 namespace {
 const std::string& root() {
   static const std::string r = [] {
-    std::string p = std::string(access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") + "/gatedrccb_fuzz_splits_" +
-                    std::to_string(getpid());
+    std::string p = fuzz::scratch_path("splits", "");
     ::mkdir(p.c_str(), 0755);
     ::mkdir((p + "/splits").c_str(), 0755);
     return p;
@@ -29,10 +30,7 @@ const std::string& root() {
   return r;
 }
 void write(const std::string& path, const uint8_t* d, size_t n) {
-  std::FILE* f = std::fopen(path.c_str(), "wb");
-  if (!f) std::abort();
-  if (n) std::fwrite(d, 1, n, f);
-  std::fclose(f);
+  if (!fuzz::write_file(path, d, n)) std::abort();
 }
 bool digits(const std::string& s) {
   if (s.empty()) return false;
