@@ -36,6 +36,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "correlation_kernels.hpp"
@@ -61,6 +62,16 @@ inline V* corr_scratch(int slot, size_t n) {
   std::vector<V>& b = bufs[slot];
   if (b.size() < n) b.resize(n);
   return b.data();
+}
+
+// Calls f(std::integral_constant<int, NV>(), v) over [0, nv) whole vectors in chunks of NV = 4, 2, 1 (v: the
+// chunk's first vector): the register-blocked kernels below take NV as a template parameter.
+template <class F>
+inline void for_vector_chunks(int64_t nv, const F& f) {
+  int64_t v = 0;
+  for (; v + 4 <= nv; v += 4) f(std::integral_constant<int, 4>(), v);
+  if (nv - v >= 2) f(std::integral_constant<int, 2>(), v), v += 2;
+  if (nv - v >= 1) f(std::integral_constant<int, 1>(), v);
 }
 
 // Σ_{c0 <= c < n} a[c] · (Σ_j w_j b_j[c]) in scalar: the ragged tail of a group (fwd_chunk does whole vectors).
@@ -318,10 +329,9 @@ inline void tap_grads(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, 
                       T* Dt, int64_t ldd, T* out) {
   constexpr int L = Lanes<T>::L;
   const int64_t nv = n / L;
-  int64_t v = 0;
-  for (; v + 4 <= nv; v += 4) grad_chunk<T, 4, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out);
-  if (nv - v >= 2) grad_chunk<T, 2, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out), v += 2;
-  if (nv - v >= 1) grad_chunk<T, 1, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out), v += 1;
+  for_vector_chunks(nv, [&](auto NV, int64_t v) {
+    grad_chunk<T, decltype(NV)::value, WithD, WithL>(a, ct, K, c0 + v * L, s, D, ldd, v == 0, out);
+  });
   if (WithD && nv == 0)
     for (int64_t k = 0; k < K; ++k)
       for (int j = 0; j < 4; ++j) D[k * ldd + j] = Lanes<T>::zero();
@@ -406,10 +416,9 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
         sample_candidates(g, R, zero, F, O, n, x, y, ct);
         for (int64_t gi = 0; gi < G; ++gi) {
           const int64_t c0 = gi * Cg;
-          int64_t v = 0;
-          for (; v + 4 <= nv; v += 4) fwd_chunk<T, 4>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0);
-          if (nv - v >= 2) fwd_chunk<T, 2>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0), v += 2;
-          if (nv - v >= 1) fwd_chunk<T, 1>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0), v += 1;
+          for_vector_chunks(nv, [&](auto NV, int64_t v) {
+            fwd_chunk<T, decltype(NV)::value>(lp, ct, K, c0 + v * L, acc + gi * K, v == 0);
+          });
           if (nv == 0)
             for (int64_t k = 0; k < K; ++k) acc[gi * K + k] = Lanes<T>::zero();
           if (nv * L < Cg)
@@ -423,10 +432,9 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
         for (int64_t k = 0; k < K; ++k) wq[k] = Wd + (n * P + corr_shift_pixel(g, x, y, k)) * C;
         for (int64_t gi = 0; gi < G; ++gi) {
           const int64_t c0 = gi * Cg;
-          int64_t v = 0;
-          for (; v + 4 <= nv; v += 4) fwd_chunk_warp<T, 4>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0);
-          if (nv - v >= 2) fwd_chunk_warp<T, 2>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0), v += 2;
-          if (nv - v >= 1) fwd_chunk_warp<T, 1>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0), v += 1;
+          for_vector_chunks(nv, [&](auto NV, int64_t v) {
+            fwd_chunk_warp<T, decltype(NV)::value>(lp, wq, K, c0 + v * L, acc + gi * K, v == 0);
+          });
           if (nv == 0)
             for (int64_t k = 0; k < K; ++k) acc[gi * K + k] = Lanes<T>::zero();
           if (nv * L < Cg)
