@@ -386,13 +386,13 @@ inline void fwd_chunk_warp(const T* a, const T* const* wq, int64_t K, int64_t c0
   }
 }
 
-// Forward of image rows [r0, r1) (r = n·H + y). Per pixel: the left vector (from the channels-last left Lc, or
-// else a row of the NCHW left transposed into a block-local buffer, hot in L1), the
-// candidates' taps, one accumulator per (group, candidate) over the group's channels, then all G·K horizontal sums
+// Forward of image rows [r0, r1) (r = n·H + y). Each row of the NCHW left is first transposed channels-last, into
+// its rows of Lc when recording (the copy the backward keeps) or else into a block-local buffer. Per pixel: the
+// left vector (hot in L1), the candidates' taps, one accumulator per (group, candidate) over the group's channels, then all G·K horizontal sums
 // at once. Sample: bilinear sample of the channels-last right R; WarpThenShift: the channels-last warped map Wd at
 // clamp(p + shift_k).
 template <class T>
-void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* Lc, const T* R, const T* Wd,
+void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, T* Lc, const T* R, const T* Wd,
                        const T* F, const T* O, T* Y, int64_t r0, int64_t r1) {
   constexpr int L = Lanes<T>::L;
   const int64_t C = g.C, H = g.H, W = g.W, P = g.P(), K = g.K, G = g.G, Cg = g.Cg, GK = G * K, nv = Cg / L;
@@ -408,8 +408,8 @@ void corr_forward_rows(const CorrGeom& g, bool sample, const T* left, const T* L
   std::fill_n(tails, GK, T(0));
   for (int64_t r = r0; r < r1; ++r) {
     const int64_t n = r / H, y = r % H;
-    const T* lr = Lc ? Lc + (n * P + y * W) * C : lrow;
-    if (!Lc) load_row_cl(left, lrow, C, H, W, n, y);
+    T* lr = Lc ? Lc + (n * P + y * W) * C : lrow;
+    load_row_cl(left, lr, C, H, W, n, y);
     for (int64_t x = 0; x < W; ++x) {
       const T* lp = lr + x * C;
       if (sample) {
@@ -575,8 +575,7 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   Tensor<T> rc, lc, wc;
   if (rec) {
     rc = Tensor<T>::empty({N, Pr, C});
-    lc = Tensor<T>::empty({N, P, C});
-    detail::to_channels_last(lt.data(), lc.data(), N, C, P);
+    lc = Tensor<T>::empty({N, P, C});  // written row by row by the forward's blocks
   }
   T* Rw = rec ? rc.data() : detail::corr_scratch<T>(0, size_t(N * Pr * C));
   detail::to_channels_last(right.detached_contiguous().data(), Rw, N, C, Pr);
