@@ -271,11 +271,13 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"implicit GEMM 5x5 stride 3 pad 1", {1, 2, 10, 53}, {5, 2, 5, 5}, true, {3, 1, 1, 1}});
   cs.push_back({"implicit GEMM stride (1,2) pad (0,3) 7x7", {1, 2, 9, 40}, {3, 2, 7, 7}, false, {{1, 2}, {0, 3}, 1, 1}});
   cs.push_back({"implicit GEMM 7x7 stride 2 pad 3 (stem)", {1, 3, 21, 45}, {10, 3, 7, 7}, true, {2, 3, 1, 1}});
-  // Strided input gradient by output phases (dilation 1): even and odd sizes, kernel = stride, 4×4 stride 2.
-  cs.push_back({"phased input gradient 3x3 s2 even", {1, 6, 12, 34}, {5, 6, 3, 3}, true, {2, 1, 1, 1}});
-  cs.push_back({"phased input gradient 3x3 s2 odd", {2, 4, 11, 35}, {3, 4, 3, 3}, false, {2, 1, 1, 1}});
-  cs.push_back({"phased input gradient 2x2 s2 p0", {1, 3, 8, 40}, {4, 3, 2, 2}, true, {2, 0, 1, 1}});
-  cs.push_back({"phased input gradient 4x4 s2 p1 groups 2", {1, 4, 9, 38}, {6, 2, 4, 4}, true, {2, 1, 1, 2}});
+  // Input gradients as forward convolutions (>= 32 input channels per group): stride 1 with groups; strided by
+  // output phases (dilation 1): even and odd sizes, kernel = stride, 4×4 stride 2 with groups.
+  cs.push_back({"implicit input gradient groups 2", {1, 64, 6, 20}, {8, 32, 3, 3}, true, {1, 1, 1, 2}});
+  cs.push_back({"phased input gradient 3x3 s2 even", {1, 32, 12, 34}, {5, 32, 3, 3}, true, {2, 1, 1, 1}});
+  cs.push_back({"phased input gradient 3x3 s2 odd", {2, 32, 11, 35}, {3, 32, 3, 3}, false, {2, 1, 1, 1}});
+  cs.push_back({"phased input gradient 2x2 s2 p0", {1, 32, 8, 40}, {4, 32, 2, 2}, true, {2, 0, 1, 1}});
+  cs.push_back({"phased input gradient 4x4 s2 p1 groups 2", {1, 64, 9, 38}, {6, 32, 4, 4}, true, {2, 1, 1, 2}});
   cs.push_back({"implicit GEMM rows of 12, padded 16", {1, 3, 6, 12}, {4, 3, 5, 5}, true, {1, 2, 1, 1}});
   cs.push_back({"implicit GEMM rows of 11, padded 17", {1, 2, 6, 11}, {3, 2, 7, 7}, false, {1, 3, 1, 1}});
   cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});

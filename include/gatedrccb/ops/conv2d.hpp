@@ -1352,9 +1352,13 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    if (!s.pointwise && implicit_backward_input_ok(s))  // 1×1: copying gY costs more than the scatter it saves
+    // As forward convolutions the input gradients have C/groups output rows: with few (the stems' 3, convf1's 2)
+    // the 8-row panels run mostly empty, where W_gᵀ · gY has (C/groups)·kh·kw rows. 1×1: copying gY costs more
+    // than the scatter it saves.
+    const bool as_forward = !s.pointwise && s.Cg >= 32;
+    if (as_forward && implicit_backward_input_ok(s))
       conv_backward_input_implicit_avx512(s, gy, w, gx);
-    else if (!(phased_backward_input_ok(s) && conv_backward_input_phased_avx512(s, gy, w, gx)))
+    else if (!(as_forward && phased_backward_input_ok(s) && conv_backward_input_phased_avx512(s, gy, w, gx)))
       conv_backward_input_avx512(s, gy, w, gx);
     return true;
   }
