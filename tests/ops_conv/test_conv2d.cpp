@@ -263,8 +263,8 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   // Stride 1 with padded rows of >= 16 runs the implicit GEMM (B read from a zero-padded input copy), in K chunks
   // of 512·kw taps: three chunks for 3×3 with K = 4140, two for 5×1 with K = 550.
   cs.push_back({"implicit GEMM 3x3 K = 4140", {1, 460, 4, 18}, {9, 460, 3, 3}, true, {1, 1, 1, 1}});
-  // ~10 weight-gradient tiles of 1024 positions in one image (blocks of 2, partial sums), two such images.
-  cs.push_back({"implicit weight gradient, 10 tiles per image", {2, 2, 100, 100}, {3, 2, 3, 3}, true, {1, 1, 1, 1}});
+  // Several weight-gradient tiles per image (one partial sum per block), two such images.
+  cs.push_back({"implicit weight gradient, 8 tiles per image", {2, 2, 100, 100}, {3, 2, 3, 3}, true, {1, 1, 1, 1}});
   cs.push_back({"implicit GEMM 5x1 K = 550", {1, 110, 6, 17}, {4, 110, 5, 1}, true, {1, {2, 0}, 1, 1}});
   // Strided: the implicit GEMM over the phase (space-to-depth) copy of the padded input.
   cs.push_back({"implicit GEMM stride 2 dilation 2, odd width", {1, 3, 13, 41}, {4, 3, 3, 3}, true, {2, 2, 2, 1}});

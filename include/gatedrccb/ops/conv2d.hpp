@@ -468,10 +468,14 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
   std::vector<int64_t> off(static_cast<size_t>(K));
   implicit_offsets(g, lay, s.Cg, off.data());
-  // Tiles of whole panels over the padded positions, from the sizes only.
+  // Tiles of whole panels over the padded positions, from the sizes only: about tile_cols() positions each, an
+  // even number of them (two equal halves for the 2 cores) once there are at least two panels.
   const int64_t Lp = lay.Lp;
-  const int64_t tp = (std::max<int64_t>(s.tile_cols(), kConvNR) + kConvNR - 1) / kConvNR * kConvNR;
-  const int64_t nt = (Lp + tp - 1) / tp;
+  const int64_t tp0 = std::max<int64_t>(s.tile_cols(), kConvNR);
+  int64_t nt = (Lp + tp0 - 1) / tp0;
+  if (Lp >= 2 * kConvNR) nt = (nt + 1) / 2 * 2;
+  const int64_t tp = ((Lp + nt - 1) / nt + kConvNR - 1) / kConvNR * kConvNR;
+  nt = (Lp + tp - 1) / tp;
   const int64_t kc = kConvKCi * g.kw;
   parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
@@ -888,7 +892,13 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
   });
   std::vector<int64_t> off(static_cast<size_t>(K));
   implicit_offsets(g, lay, s.Cg, off.data());
-  const int64_t nt = (lay.Lp + kWgTile - 1) / kWgTile, items = s.N * nt;
+  // About kWgTile positions per tile, the tile count rounded to a multiple of 8 (or of 2 below 8), so that the
+  // blocks below split evenly over 2 threads.
+  int64_t nt = (lay.Lp + kWgTile - 1) / kWgTile;
+  nt = nt > 8 ? (nt + 4) / 8 * 8 : nt > 1 ? (nt + 1) / 2 * 2 : nt;
+  const int64_t wt = ((lay.Lp + nt - 1) / nt + 15) / 16 * 16;
+  nt = (lay.Lp + wt - 1) / wt;
+  const int64_t items = s.N * nt;
   const int64_t per = (items + 7) / 8;
   const int64_t nblk = (items + per - 1) / per;
   const int64_t wsize = s.Cout * K;
@@ -900,7 +910,7 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
       float* acc = partial + blk * wsize;
       const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
       for (int64_t it = it0; it < it1; ++it) {
-        const int64_t n = it / nt, q0 = (it % nt) * kWgTile, t = std::min(lay.Lp, q0 + kWgTile) - q0;
+        const int64_t n = it / nt, q0 = (it % nt) * wt, t = std::min(lay.Lp, q0 + wt) - q0;
         for (int64_t grp = 0; grp < G; ++grp)
           gemm_nt_dot_avx512(s.Coutg, K, t, gyp + (n * s.Cout + grp * s.Coutg) * lda + q0, lda,
                              xph + (n * s.C + grp * s.Cg) * lay.CP + q0, off.data(), acc + grp * s.Coutg * K, K,
