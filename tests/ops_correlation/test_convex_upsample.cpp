@@ -134,3 +134,17 @@ TEST_CASE("convex_upsample, float on a wide map (vector paths and tails) agrees 
   CHECK(oracle::rel_err(af.grad(), a.grad()) < 1e-5);
   CHECK(oracle::rel_err(bf.grad(), b.grad()) < 1e-5);
 }
+
+TEST_CASE("convex_upsample: a NaN in the mask comes out as NaN (vector lanes and the scalar tail)") {
+  const int64_t f = 2, H = 2, W = 37;
+  for (int64_t x : {3, 35}) {  // inside the first 16-lane vector, and in the tail of 5
+    CAPTURE(x);
+    std::vector<float> mk(size_t(9 * f * f * H * W), 0.5f), fl(size_t(2 * H * W), 1.0f);
+    mk[size_t(1 * W + x)] = std::nanf("");  // neighbour 0, sub-pixel 0, row 1
+    auto out = gatedrccb::convex_upsample(Tensor<float>::from_vector({1, 2, H, W}, fl),
+                                          Tensor<float>::from_vector({1, 9 * f * f, H, W}, mk), f);
+    const float v = out.data()[(f * 1) * (f * W) + f * x];  // channel 0, output row f·1, column f·x
+    CHECK(std::isnan(v));
+    CHECK(std::isfinite(out.data()[0]));
+  }
+}

@@ -54,7 +54,9 @@ inline double softmax_exp(double x) { return std::exp(x); }
 // branches). Masked forms with a full mask avoid GCC 12's -Wuninitialized on _mm512_undefined_ps.
 inline __m512 softmax_exp16(__m512 x) {
   const __mmask16 all = 0xFFFF;
-  x = _mm512_maskz_min_ps(all, _mm512_maskz_max_ps(all, x, _mm512_set1_ps(-87.0f)), _mm512_set1_ps(88.0f));
+  // The clamp with x as the second operand: MAXPS/MINPS return the second operand when one is NaN, so a NaN stays
+  // NaN as in the scalar form (and a non-finite mask cannot turn into finite weights).
+  x = _mm512_maskz_min_ps(all, _mm512_set1_ps(88.0f), _mm512_maskz_max_ps(all, _mm512_set1_ps(-87.0f), x));
   const __m512 n = _mm512_maskz_roundscale_ps(
       all, _mm512_add_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)), _mm512_set1_ps(0.5f)), 0x09);
   const __m512 r = _mm512_sub_ps(_mm512_sub_ps(x, _mm512_mul_ps(n, _mm512_set1_ps(0.693145751953125f))),
