@@ -7,6 +7,7 @@
 #include "core/error.hpp"
 #include "core/generator.hpp"
 #include "core/parallel.hpp"
+#include "core/scratch.hpp"
 #include "core/shape.hpp"
 #include "core/storage.hpp"
 #include "core/tensor.hpp"

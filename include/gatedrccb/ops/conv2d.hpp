@@ -26,6 +26,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/scratch.hpp"
 #include "gemm.hpp"
 #include "unfold.hpp"
 
@@ -101,16 +102,14 @@ inline bool& conv_avx512_enabled() {
   return on;
 }
 
-// A per-thread scratch buffer (slot: independent buffers for nested uses), grown on demand and kept for reuse
-// (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the shared VM). 64-byte aligned.
+// A per-thread scratch buffer (core/scratch.hpp; slot: independent buffers for uses alive at the same time),
+// grown on demand and kept for reuse (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the
+// shared VM). 64-byte aligned. Slots 0-3 the GEMM paths' panels and copies; 4-10 the implicit kernels' weights,
+// outputs and partial sums (one slot per buffer).
+struct ConvScratch;
 template <class T>
 T* conv_scratch(size_t n, int slot) {
-  thread_local std::vector<T> bufs[4];
-  auto& b = bufs[slot];
-  const size_t pad = 64 / sizeof(T);
-  if (b.size() < n + pad) b.resize(n + pad);
-  const uintptr_t p = reinterpret_cast<uintptr_t>(b.data());
-  return reinterpret_cast<T*>((p + 63) / 64 * 64);
+  return thread_scratch<ConvScratch, T>(slot, n);
 }
 
 // ---- general / pointwise forward -----------------------------------------------------------------------------
@@ -566,9 +565,7 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
   t.g.H = g.Ho, t.g.W = g.Wo, t.g.Ho = g.H, t.g.Wo = g.W;
   t.g.ph = (g.kh - 1) * g.dh - g.ph, t.g.pw = (g.kw - 1) * g.dw - g.pw;
   set_default_tiles(t);
-  thread_local std::vector<float> wt_buf;
-  if (wt_buf.size() < size_t(s.C * t.K)) wt_buf.resize(size_t(s.C * t.K));
-  float* wt = wt_buf.data();
+  float* wt = conv_scratch<float>(size_t(s.C * t.K), 4);
   for (int64_t grp = 0; grp < G; ++grp)
     for (int64_t o = 0; o < s.Coutg; ++o)
       for (int64_t c = 0; c < s.Cg; ++c) {
@@ -634,8 +631,7 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
   const ImplicitLayout lay = implicit_layout(pg);
   float* gyp = conv_scratch<float>(size_t(s.N * s.Cout * lay.CP + lay.slack), 3);
   implicit_phase_copy(pg, lay, gy, s.N * s.Cout, gyp);
-  thread_local std::vector<float> wt_buf, out_buf;
-  if (wt_buf.size() < size_t(s.C * s.Coutg * taps)) wt_buf.resize(size_t(s.C * s.Coutg * taps));
+  float* wt_all = conv_scratch<float>(size_t(s.C * s.Coutg * taps), 5);
   const int64_t HW = g.H * g.W;
   for (int64_t a = 0; a < g.sh; ++a)
     for (int64_t b = 0; b < g.sw; ++b) {
@@ -657,7 +653,7 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
       t.g.kh = ra.n, t.g.kw = rb.n;
       t.g.Ho = g.Ho + 2 * P - ra.n + 1, t.g.Wo = g.Wo + 2 * Pw - rb.n + 1;
       set_default_tiles(t);
-      float* wt = wt_buf.data();
+      float* wt = wt_all;
       for (int64_t grp = 0; grp < G; ++grp)
         for (int64_t c = 0; c < s.Cg; ++c)
           for (int64_t o = 0; o < s.Coutg; ++o)
@@ -668,8 +664,7 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
                     w[((grp * s.Coutg + o) * s.Cg + c) * taps + i * g.kw + j];
               }
       const int64_t Lo = t.g.Ho * t.g.Wo;
-      if (out_buf.size() < size_t(s.N * s.C * Lo)) out_buf.resize(size_t(s.N * s.C * Lo));
-      float* out = out_buf.data();
+      float* out = conv_scratch<float>(size_t(s.N * s.C * Lo), 6);
       conv_forward_implicit_avx512(t, gy, wt, nullptr, out, gyp);
       const int64_t ua = ra.base + P, vb = rb.base + Pw;
       parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
@@ -807,9 +802,7 @@ inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, cons
   const int64_t per = (items + 7) / 8;
   const int64_t nblk = (items + per - 1) / per;  // every block has at least one item
   const int64_t wsize = s.Cout * K;
-  thread_local std::vector<float> partial_buf;
-  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
-  float* partial = partial_buf.data();
+  float* partial = conv_scratch<float>(size_t(nblk * wsize), 7);
   parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
     std::vector<int64_t> boff(static_cast<size_t>(K));
     for (int64_t blk = b0; blk < b1; ++blk) {
@@ -859,13 +852,12 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
   if (s.N > 1) {  // one image at a time (bounded scratch), the images' sums added in order
     ConvSpec one = s;
     one.N = 1;
-    thread_local std::vector<float> img_buf;
-    if (img_buf.size() < size_t(s.Cout * K)) img_buf.resize(size_t(s.Cout * K));
+    float* img = conv_scratch<float>(size_t(s.Cout * K), 8);
     for (int64_t n = 0; n < s.N; ++n) {
-      float* dst = n == 0 ? gw : img_buf.data();
+      float* dst = n == 0 ? gw : img;
       conv_backward_weight_implicit_avx512(one, gy + n * s.Cout * L, x + n * s.C * g.H * g.W, dst);
       if (n > 0) {
-        const float* src = img_buf.data();
+        const float* src = img;
         parallel_for(0, s.Cout * K, 4096, [&](int64_t a, int64_t b) {
           for (int64_t i = a; i < b; ++i) gw[i] += src[i];
         });
@@ -876,9 +868,7 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
   float* xph = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
   implicit_phase_copy(g, lay, x, s.N * s.C, xph);
   const int64_t lda = (lay.Lp + 15) / 16 * 16;
-  thread_local std::vector<float> gyp_buf;
-  if (gyp_buf.size() < size_t(s.N * s.Cout * lda + 16)) gyp_buf.resize(size_t(s.N * s.Cout * lda + 16));
-  float* gyp = gyp_buf.data();
+  float* gyp = conv_scratch<float>(size_t(s.N * s.Cout * lda + 16), 9);
   parallel_for(0, s.N * s.Cout, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t pl = b0; pl < b1; ++pl) {
       float* d = gyp + pl * lda;
@@ -902,9 +892,7 @@ inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float*
   const int64_t per = (items + 7) / 8;
   const int64_t nblk = (items + per - 1) / per;
   const int64_t wsize = s.Cout * K;
-  thread_local std::vector<float> partial_buf;
-  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
-  float* partial = partial_buf.data();
+  float* partial = conv_scratch<float>(size_t(nblk * wsize), 10);
   parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       float* acc = partial + blk * wsize;
@@ -1285,9 +1273,7 @@ void conv_backward_weight_gemm(const ConvSpec& s, const T* gy, const T* x, T* gw
   const int64_t nblk = (items + per - 1) / per;  // every block has at least one item (an empty one left stale sums)
   const int64_t wsize = s.Cout * s.K;
   // The calling thread's buffer, kept between calls: fresh pages cost more than the sums on this machine.
-  thread_local std::vector<T> partial_buf;
-  if (partial_buf.size() < size_t(nblk * wsize)) partial_buf.resize(size_t(nblk * wsize));
-  T* partial = partial_buf.data();
+  T* partial = conv_scratch<T>(size_t(nblk * wsize), 7);
   parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       T* acc = partial + blk * wsize;

@@ -19,6 +19,7 @@
 #include <cstring>
 #include <vector>
 
+#include "../core/scratch.hpp"
 #include "correlation_kernels.hpp"
 #include "kernels.hpp"
 
@@ -86,12 +87,11 @@ inline void softmax_exp_row(const double* m, const double* mx, double* e, int64_
   for (int64_t x = 0; x < W; ++x) e[x] = softmax_exp(m[x] - mx[x]);
 }
 
+// Per-thread scratch (core/scratch.hpp).
+struct ConvexScratch;
 template <class V>
 inline V* convex_scratch(int slot, size_t n) {
-  thread_local std::vector<V> bufs[4];
-  std::vector<V>& b = bufs[slot];
-  if (b.size() < n) b.resize(n);
-  return b.data();
+  return thread_scratch<ConvexScratch, V>(slot, n);
 }
 
 // Softmax over the 9 neighbours of row y, sub-pixel s: e[k·W + x]. tmp holds 2·W values.

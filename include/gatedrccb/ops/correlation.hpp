@@ -39,6 +39,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/scratch.hpp"
 #include "correlation_kernels.hpp"
 #include "grid_sample.hpp"
 #include "kernels.hpp"
@@ -52,16 +53,14 @@ enum class CorrelationMode { Sample, WarpThenShift };
 
 namespace detail {
 
-// Per-thread scratch that survives calls. Fresh multi-megabyte buffers cost more in page faults than the
-// kernels themselves here (measured ~1600 faults, about half the forward time, at C = 256, 96×128), so
-// temporaries live in these; every use overwrites what it reads. Slots (per element type): 0-1 forward maps,
-// 2-4, 8 and 13 block rows, 5-7, 9 and 14 backward maps, 10-12 per-pixel values; int64 0-2 the gather's arrays.
+// Per-thread scratch (core/scratch.hpp). Fresh multi-megabyte buffers cost more in page faults than the kernels
+// themselves here (measured ~1600 faults, about half the forward time, at C = 256, 96×128). Slots (per element
+// type): 0-1 forward maps, 2-4, 8 and 13 block rows, 5-7, 9 and 14 backward maps, 10-12 per-pixel values; int64
+// 0-3 the gather's arrays.
+struct CorrScratch;
 template <class V>
 inline V* corr_scratch(int slot, size_t n) {
-  thread_local std::vector<V> bufs[16];
-  std::vector<V>& b = bufs[slot];
-  if (b.size() < n) b.resize(n);
-  return b.data();
+  return thread_scratch<CorrScratch, V>(slot, n);
 }
 
 // Calls f(std::integral_constant<int, NV>(), v) over [0, nv) whole vectors in chunks of NV = 4, 2, 1 (v: the

@@ -12,6 +12,8 @@
 #include <cstdlib>
 #include <new>
 
+#include "../core/scratch.hpp"
+
 #if defined(__AVX512F__)
 #include <immintrin.h>
 #define GATEDRCCB_HAS_AVX512_SGEMM 1
@@ -27,24 +29,10 @@ namespace detail {
 constexpr int64_t kSgMR = 12, kSgNR = 32;          // micro-tile: 12 rows × 2 zmm
 constexpr int64_t kSgKC = 256, kSgMC = 144, kSgNC = 4096;  // A block 144 KiB (L2), B slice 4 MiB (L3)
 
-// A per-thread, 64-byte aligned scratch buffer that only grows (no allocation per call: on this project's VMs
-// fresh pages are very expensive).
-inline float* sgemm_scratch(int which, size_t n) {
-  struct Buf {
-    float* p = nullptr;
-    size_t n = 0;
-    ~Buf() { std::free(p); }
-  };
-  thread_local Buf bufs[2];
-  Buf& b = bufs[which];
-  if (b.n < n) {
-    std::free(b.p);
-    b.p = static_cast<float*>(std::aligned_alloc(64, (n * sizeof(float) + 63) / 64 * 64));
-    if (!b.p) throw std::bad_alloc();
-    b.n = n;
-  }
-  return b.p;
-}
+// A per-thread, 64-byte aligned scratch buffer that only grows (core/scratch.hpp; no allocation per call: on this
+// project's VMs fresh pages are very expensive).
+struct SgemmScratch;
+inline float* sgemm_scratch(int which, size_t n) { return thread_scratch<SgemmScratch, float>(which, n); }
 
 // Packs rows [i0, i0+mc) × depth [p0, p0+kc) of op(A) into MR-high panels: panel r holds, for each p, MR values.
 // Rows past mc are zero.
