@@ -2,7 +2,6 @@
 // may only throw gatedrccb::Error; a crash, a sanitizer report, any other exception, an allocation the file cannot
 // back (ASan's malloc limit) or a tensor whose size disagrees with its shape is a finding. See README.md.
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 
 #include <gatedrccb/io/npy.hpp>
@@ -17,10 +16,7 @@ const std::string& input_path() {
 template <class T>
 void read_as() {
   try {
-    auto t = gatedrccb::io::load_npy<T>(input_path());
-    if (t.numel() != gatedrccb::shape_numel(t.shape())) std::abort();
-    volatile T sink = 0;
-    for (T v : t.to_vector()) sink = sink + v;
+    fuzz::check_tensor(gatedrccb::io::load_npy<T>(input_path()));
   } catch (const gatedrccb::Error&) {
   }
 }

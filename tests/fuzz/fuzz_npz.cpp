@@ -2,7 +2,6 @@
 // is written to a file and read as float and as double, by key arr_0 and by listing its keys. The reader may only
 // throw gatedrccb::Error; anything else is a finding (see README.md). Needs zlib: link with -lz.
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 
 #include <gatedrccb/data/npz.hpp>
@@ -18,10 +17,7 @@ template <class T>
 void read_as() {
   try {
     for (const auto& k : gatedrccb::data::npz_keys(input_path())) {
-      auto t = gatedrccb::data::load_npz<T>(input_path(), k.size() > 64 ? "arr_0" : k);
-      if (t.numel() != gatedrccb::shape_numel(t.shape())) std::abort();
-      volatile T sink = 0;
-      for (T v : t.to_vector()) sink = sink + v;
+      fuzz::check_tensor(gatedrccb::data::load_npz<T>(input_path(), k.size() > 64 ? "arr_0" : k));
     }
   } catch (const gatedrccb::Error&) {
   }

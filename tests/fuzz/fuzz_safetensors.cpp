@@ -3,7 +3,6 @@
 // library), an allocation the file cannot back (ASan's malloc limit) or a tensor whose size disagrees with its shape
 // is a finding. See README.md.
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 
 #include <gatedrccb/io/safetensors.hpp>
@@ -18,12 +17,7 @@ const std::string& input_path() {
 template <class T>
 void read_as() {
   try {
-    auto r = gatedrccb::io::read_safetensors<T>(input_path());
-    volatile T sink = 0;
-    for (auto& kv : r.tensors) {
-      if (kv.second.numel() != gatedrccb::shape_numel(kv.second.shape())) std::abort();
-      for (T v : kv.second.to_vector()) sink = sink + v;
-    }
+    for (auto& kv : gatedrccb::io::read_safetensors<T>(input_path()).tensors) fuzz::check_tensor(kv.second);
   } catch (const gatedrccb::Error&) {
   }
 }
