@@ -364,3 +364,81 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
   }
   gatedrccb::detail::conv_avx512_enabled() = true;
 }
+
+TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definition, for 1 and 2 threads") {
+  // The AVX-512 weight gradient splits C_out/groups into blocks of 1-4 vectors (zero lanes past C_out/groups), the
+  // taps into chunks of 6, 8 or 12, the output rows into tiles, and when there are few (chunk, block) items the
+  // tiles into position parts summed in order; pointwise convolutions with fewer input than output channels swap
+  // the roles of x and gY. Each shape below takes a different combination; a small tile knob forces one output row
+  // per tile (many tiles, several parts).
+  const auto naive_gw = [](const TD& x, const TD& gy, const gatedrccb::Shape& ws, const Opt& o) {
+    const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+    const int64_t Co = ws[0], Cg = ws[1], kh = ws[2], kw = ws[3], Ho = gy.size(2), Wo = gy.size(3);
+    const int64_t Cog = Co / o.groups;
+    auto xv = x.to_vector(), gv = gy.to_vector();
+    std::vector<double> gw(size_t(Co * Cg * kh * kw), 0.0);
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t oc = 0; oc < Co; ++oc)
+        for (int64_t c = 0; c < Cg; ++c)
+          for (int64_t i = 0; i < kh; ++i)
+            for (int64_t j = 0; j < kw; ++j)
+              for (int64_t oh = 0; oh < Ho; ++oh)
+                for (int64_t ow = 0; ow < Wo; ++ow) {
+                  const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
+                  const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
+                  if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
+                  gw[size_t(((oc * Cg + c) * kh + i) * kw + j)] +=
+                      gv[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] *
+                      xv[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)];
+                }
+    return gw;
+  };
+  struct S {
+    const char* name;
+    gatedrccb::Shape x, w;
+    Opt o;
+  };
+  const std::vector<S> ss = {
+      {"C_out 96: two blocks of 3 vectors, 36 taps in chunks of 8", {1, 4, 9, 20}, {96, 4, 3, 3}, {1, 1, 1, 1}},
+      {"C_out 80: blocks of 3 and 2, stride 2, batch 2", {2, 3, 11, 21}, {80, 3, 3, 3}, {2, 1, 1, 1}},
+      {"C_out 200: blocks 4,3,3,3, 1x5", {1, 5, 4, 18}, {200, 5, 1, 5}, {1, {0, 2}, 1, 1}},
+      {"C_out 20: 12 zero lanes, 7x7 stride 2", {1, 3, 15, 23}, {20, 3, 7, 7}, {2, 3, 1, 1}},
+      {"C_out 7, dilation 2, width 12", {1, 2, 9, 12}, {7, 2, 3, 3}, {1, 2, 2, 1}},
+      {"narrow: width 5", {2, 3, 6, 5}, {16, 3, 3, 3}, {1, 1, 1, 1}},
+      {"pointwise 8 -> 40 (swapped)", {2, 8, 6, 21}, {40, 8, 1, 1}, {}},
+      {"pointwise 40 -> 24", {1, 40, 5, 19}, {24, 40, 1, 1}, {}},
+      {"groups 2, C_out/groups 17", {1, 6, 7, 9}, {34, 3, 3, 3}, {1, 1, 1, 2}},
+      {"pointwise groups 2 (swapped)", {1, 4, 5, 6}, {10, 2, 1, 1}, {1, 0, 1, 2}},
+  };
+  const int saved = gatedrccb::get_num_threads();
+  uint64_t seed = 900;
+  for (const auto& c : ss) {
+    const std::string name = c.name;
+    CAPTURE(name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    const TD yd = naive_conv(xd, wd, TD(), c.o);
+    const TD gyd = gradcheck::uniform(yd.shape(), seed++);
+    const auto ref = naive_gw(xd, gyd, c.w, c.o);
+    auto tof = [](const TD& t) {
+      auto v = t.to_vector();
+      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
+    };
+    for (int64_t tile : {0, 1, 300}) {
+      CAPTURE(tile);
+      gatedrccb::detail::conv_wg_tile_floats() = tile;
+      std::vector<float> got[2];
+      for (int nt : {1, 2}) {
+        gatedrccb::set_num_threads(nt);
+        TF w = tof(wd).requires_grad_();
+        TF y = gatedrccb::conv2d(tof(xd), w, {}, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
+        y.backward(tof(gyd));
+        got[nt - 1] = w.grad().to_vector();
+      }
+      REQUIRE(got[0].size() == ref.size());
+      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[0][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+      CHECK(got[0] == got[1]);
+    }
+  }
+  gatedrccb::detail::conv_wg_tile_floats() = 0;
+  gatedrccb::set_num_threads(saved);
+}

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "../core/scratch.hpp"
+#include "correlation_kernels.hpp"
 #include "gemm.hpp"
 #include "unfold.hpp"
 
@@ -187,6 +188,18 @@ inline void conv_kernel_8x48(int64_t kc, const float* a, const float* b, float* 
 }
 
 inline __mmask16 lane_mask(int64_t n) { return n >= 16 ? __mmask16(0xFFFF) : n <= 0 ? __mmask16(0) : __mmask16((1u << n) - 1); }
+
+// The sum of a vector's 16 lanes in _mm512_reduce_add_ps's order (halves, quarters, pairs), without the
+// _mm256_undefined_pd() operand of GCC 12's extracts and casts, which it reports as maybe-uninitialized where
+// the call is inlined.
+inline float hsum_ps(__m512 v) {
+  const __m256 hi = _mm256_castpd_ps(_mm512_maskz_extractf64x4_pd(__mmask8(0xF), _mm512_castps_pd(v), 1));
+  const __m256 lo = _mm256_castpd_ps(_mm512_maskz_extractf64x4_pd(__mmask8(0xF), _mm512_castps_pd(v), 0));
+  const __m256 h = _mm256_add_ps(hi, lo);
+  const __m128 q = _mm_add_ps(_mm256_extractf128_ps(h, 1), _mm256_castps256_ps128(h));
+  const __m128 p = _mm_add_ps(q, _mm_shuffle_ps(q, q, _MM_SHUFFLE(1, 0, 3, 2)));
+  return _mm_cvtss_f32(p) + _mm_cvtss_f32(_mm_shuffle_ps(p, p, _MM_SHUFFLE(1, 1, 1, 1)));
+}
 
 // C (M × N, ld ldc) (+)= A · B over an inner size D, A packed as ceil(M/8) panels [D][8], B as ceil(N/48) panels
 // [D][48] (64-byte aligned). accumulate: add to C's contents instead of overwriting them. bias (M values or null):
@@ -708,211 +721,207 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
   });
 }
 
-// ---- fp32 weight gradient: dot products along the output positions ------------------------------------------
-// gW_g (Coutg × K) = Σ_l gY_g[:, l] · col_g[:, l]ᵀ reduces along l, which is the contiguous direction of both gY
-// and the im2col tile, so neither operand needs packing: a block of MB rows of gY and NB rows of col is read as
-// 16-lane vectors, MB·NB zmm accumulators each sum their lanes over the whole tile, and one fixed-order horizontal
-// sum per output ends the tile (the lane order depends only on the tile's size).
+// ---- fp32 weight gradient: outer products over the output positions -----------------------------------------
+// gW_g[o][k] = Σ_{n, oh, ow} gY[n][o][oh][ow] · xph_n[off[k] + oh·Ws + ow], xph the zero-padded (phase-split) input
+// copy of the implicit forward, off[k] its tap offsets (implicit_offsets). gY is first transposed to gYᵀ (positions ×
+// Cp, Cp = C_out/groups rounded up to 16, zero lanes): OV vectors of 16 output channels are loaded per position and
+// multiplied by the broadcast input value of each of NB taps, OV·NB accumulators in zmm over a tile of output rows.
+// No horizontal sums and no misaligned vector loads (the taps are scalar broadcasts), so the kernel runs at the
+// FMA limit (215-221 GFLOP/s of ~224 measured in isolation), where the dot-product form (vectors along the
+// positions) lost ~20 % to one horizontal sum per output and tile.
+// Work: (tap chunk, channel block) items × P position parts (P > 1 only when there are too few items to share), each
+// unit owning its outputs; a unit sums its tiles in order into its part's gWᵀ (K × Cp), the parts are added in order
+// at the end. Everything depends on the sizes only: bitwise identical results for any thread count.
+// Floats of the transposed operand per tile (0: the default, 98304 = 384 KiB, which stays in L2 while every item
+// of the tile reads it); a knob for tests (many tiles on small shapes) and bench/ experiments.
+inline int64_t& conv_wg_tile_floats() {
+  static int64_t v = 0;
+  return v;
+}
 
-// c[i·ldc + j] (+)= Σ_d a[i·lda + d] · b[boff[j] + d] for i < MB, j < NB, d < D.
-template <int MB, int NB>
-inline void dot_block(const float* a, int64_t lda, const float* b, const int64_t* boff, int64_t D, float* c,
-                      int64_t ldc, bool accumulate) {
-  __m512 s[MB][NB];
+// acc[j·ldacc + 16·i + lane] (+)= Σ_{r < rows, ow < Wo} gyt[(r·Wo + ow)·ldo + 16·i + lane] · xp[j][r·xrow + ow]
+// for i < OV, j < NB: gyt at the tile's first position and block's first channel, xp[j] tap j at the tile's first
+// row. first: overwrite acc (the part's first tile), else add.
+template <int OV, int NB>
+inline void wg_outer_kernel(const float* gyt, int64_t ldo, const float* const* xp, int64_t xrow, int64_t rows,
+                            int64_t Wo, float* acc, int64_t ldacc, bool first) {
+  __m512 s[OV][NB];
 #pragma GCC unroll 4
-  for (int i = 0; i < MB; ++i)
-#pragma GCC unroll 6
+  for (int i = 0; i < OV; ++i)
+#pragma GCC unroll 12
     for (int j = 0; j < NB; ++j) s[i][j] = _mm512_setzero_ps();
-  int64_t d = 0;
-  for (; d + 16 <= D; d += 16) {
-    __m512 av[MB];
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* p[NB];
+#pragma GCC unroll 12
+    for (int j = 0; j < NB; ++j) p[j] = xp[j] + r * xrow;
+    const float* g = gyt + r * Wo * ldo;
+    for (int64_t ow = 0; ow < Wo; ++ow, g += ldo) {
+      __m512 a[OV];
 #pragma GCC unroll 4
-    for (int i = 0; i < MB; ++i) av[i] = _mm512_loadu_ps(a + i * lda + d);
-#pragma GCC unroll 6
-    for (int j = 0; j < NB; ++j) {
-      __m512 bv = _mm512_loadu_ps(b + boff[j] + d);
-      asm("" : "+v"(bv));  // one load into a register, not MB memory operands of the FMAs (load-port bound)
+      for (int i = 0; i < OV; ++i) a[i] = _mm512_loadu_ps(g + 16 * i);
+#pragma GCC unroll 12
+      for (int j = 0; j < NB; ++j) {
+        const __m512 bj = _mm512_set1_ps(p[j][ow]);
 #pragma GCC unroll 4
-      for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
+        for (int i = 0; i < OV; ++i) s[i][j] = _mm512_fmadd_ps(a[i], bj, s[i][j]);
+      }
     }
   }
-  if (d < D) {
-    const __mmask16 m = __mmask16((1u << (D - d)) - 1);
-    __m512 av[MB];
+#pragma GCC unroll 12
+  for (int j = 0; j < NB; ++j)
 #pragma GCC unroll 4
-    for (int i = 0; i < MB; ++i) av[i] = _mm512_maskz_loadu_ps(m, a + i * lda + d);
-#pragma GCC unroll 6
-    for (int j = 0; j < NB; ++j) {
-      const __m512 bv = _mm512_maskz_loadu_ps(m, b + boff[j] + d);
-#pragma GCC unroll 4
-      for (int i = 0; i < MB; ++i) s[i][j] = _mm512_fmadd_ps(av[i], bv, s[i][j]);
-    }
-  }
-#pragma GCC unroll 4
-  for (int i = 0; i < MB; ++i)
-#pragma GCC unroll 6
-    for (int j = 0; j < NB; ++j) {
-      const float v = _mm512_reduce_add_ps(s[i][j]);
-      c[i * ldc + j] = accumulate ? c[i * ldc + j] + v : v;
+    for (int i = 0; i < OV; ++i) {
+      float* d = acc + j * ldacc + 16 * i;
+      _mm512_storeu_ps(d, first ? s[i][j] : _mm512_add_ps(_mm512_loadu_ps(d), s[i][j]));
     }
 }
 
-using DotBlockFn = void (*)(const float*, int64_t, const float*, const int64_t*, int64_t, float*, int64_t, bool);
-template <int MB>
-inline DotBlockFn dot_block_for(int64_t nb) {
-  switch (nb) {
-    case 1: return dot_block<MB, 1>;
-    case 2: return dot_block<MB, 2>;
-    case 3: return dot_block<MB, 3>;
-    case 4: return dot_block<MB, 4>;
-    case 5: return dot_block<MB, 5>;
-    default: return dot_block<MB, 6>;
+using WgOuterFn = void (*)(const float*, int64_t, const float* const*, int64_t, int64_t, int64_t, float*, int64_t,
+                           bool);
+// NB up to 24 / OV accumulators' worth of taps (12 at most: one pointer register per tap).
+template <int OV>
+inline WgOuterFn wg_outer_for(int64_t nb) {
+  constexpr int kMax = OV == 4 ? 6 : OV == 3 ? 8 : 12;
+  switch (std::min<int64_t>(nb, kMax)) {
+    case 1: return wg_outer_kernel<OV, 1>;
+    case 2: return wg_outer_kernel<OV, 2>;
+    case 3: return wg_outer_kernel<OV, 3>;
+    case 4: return wg_outer_kernel<OV, 4>;
+    case 5: return wg_outer_kernel<OV, 5>;
+    case 6: return wg_outer_kernel<OV, 6>;
+    case 7: return wg_outer_kernel<OV, kMax < 7 ? kMax : 7>;
+    case 8: return wg_outer_kernel<OV, kMax < 8 ? kMax : 8>;
+    case 9: return wg_outer_kernel<OV, kMax < 9 ? kMax : 9>;
+    case 10: return wg_outer_kernel<OV, kMax < 10 ? kMax : 10>;
+    case 11: return wg_outer_kernel<OV, kMax < 11 ? kMax : 11>;
+    default: return wg_outer_kernel<OV, kMax>;
   }
 }
-inline DotBlockFn dot_block_for(int64_t mb, int64_t nb) {
-  switch (mb) {
-    case 1: return dot_block_for<1>(nb);
-    case 2: return dot_block_for<2>(nb);
-    case 3: return dot_block_for<3>(nb);
-    default: return dot_block_for<4>(nb);
-  }
-}
-
-// C (M × N, ld ldc) (+)= A (M × D, ld lda) · Bᵀ, row j of B (D floats) at b + boff[j]: blocks of 6 rows of B (kept
-// in L1) outer, blocks of 4 rows of A inner.
-inline void gemm_nt_dot_avx512(int64_t M, int64_t N, int64_t D, const float* a, int64_t lda, const float* b,
-                               const int64_t* boff, float* c, int64_t ldc, bool accumulate) {
-  constexpr int64_t MB = 4, NB = 6;
-  for (int64_t j = 0; j < N; j += NB) {
-    const int64_t nb = std::min(NB, N - j);
-    for (int64_t i = 0; i < M; i += MB) {
-      const int64_t mb = std::min(MB, M - i);
-      dot_block_for(mb, nb)(a + i * lda, lda, b, boff + j, D, c + i * ldc + j, ldc, accumulate);
-    }
+inline WgOuterFn wg_outer_for(int64_t ov, int64_t nb) {
+  switch (ov) {
+    case 1: return wg_outer_for<1>(nb);
+    case 2: return wg_outer_for<2>(nb);
+    case 3: return wg_outer_for<3>(nb);
+    default: return wg_outer_for<4>(nb);
   }
 }
 
-// Weight gradient (see conv_backward_weight_gemm): per block of (image, tile) items, partial gW_g (Coutg × K) +=
-// gY_g[:, tile] · col_g[:, tile]ᵀ by gemm_nt_dot_avx512 (pointwise: the input planes are col); partials summed in
-// block order.
-inline void conv_backward_weight_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
+// The blocking of conv_backward_weight_outer_avx512, from the sizes only: nvec vectorised outputs (C_out/groups, or
+// for swapped pointwise convolutions C/groups) × ntaps broadcast ones, over the output positions.
+struct WgOuterPlan {
+  int64_t Cp = 0, nob = 0, ov_base = 0, ov_rem = 0;  // channel blocks: the first ov_rem have ov_base + 1 vectors
+  int64_t nb = 0, ntc = 0, items = 0;                // taps per chunk, chunks, items = chunks × channel blocks
+  int64_t tile_rows = 0, tpi = 0, T = 0, P = 1;      // output rows per tile, tiles per image, tiles, parts
+  int64_t units = 0, grain = 1;                      // units = P × items, parallel_for grain
+};
+inline WgOuterPlan wg_outer_plan(const ConvSpec& s, int64_t nvec, int64_t ntaps) {
+  WgOuterPlan pl;
+  const int64_t nv = (nvec + 15) / 16;
+  pl.Cp = nv * 16;
+  pl.nob = (nv + 3) / 4;
+  pl.ov_base = nv / pl.nob, pl.ov_rem = nv % pl.nob;
+  const int64_t ovmax = pl.ov_base + (pl.ov_rem > 0);
+  pl.nb = ovmax == 4 ? 6 : ovmax == 3 ? 8 : 12;
+  pl.ntc = (ntaps + pl.nb - 1) / pl.nb;
+  pl.items = pl.ntc * pl.nob;
+  const int64_t tile = conv_wg_tile_floats() > 0 ? conv_wg_tile_floats() : 98304;
+  pl.tile_rows = std::clamp<int64_t>(tile / pl.Cp / std::max<int64_t>(s.g.Wo, 1), 1, s.g.Ho);
+  pl.tpi = (s.g.Ho + pl.tile_rows - 1) / pl.tile_rows;
+  pl.T = s.N * pl.tpi;
+  // Fewer than 8 items: split the positions too, so that the work still spreads over the threads.
+  pl.P = pl.items >= 8 ? 1 : std::min(pl.T, (8 + pl.items - 1) / pl.items);
+  pl.units = pl.P * pl.items;
+  pl.grain = pl.units <= 16 ? 1 : (pl.units + 15) / 16;
+  return pl;
+}
+
+// Weight gradient of any non-depthwise convolution (fp32, AVX-512). Pointwise convolutions read x in place, and
+// with fewer input than output channels per group swap the roles: xᵀ is the (smaller) transposed operand, the gY
+// planes are broadcast.
+inline void conv_backward_weight_outer_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
   const Window2d& g = s.g;
-  const int64_t L = g.L(), HW = g.H * g.W, G = s.groups, nt = s.tiles, K = s.K;
-  const int64_t items = s.N * nt;
-  const int64_t per = (items + 7) / 8;
-  const int64_t nblk = (items + per - 1) / per;  // every block has at least one item
-  const int64_t wsize = s.Cout * K;
-  float* partial = conv_scratch<float>(size_t(nblk * wsize), 7);
-  parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
-    std::vector<int64_t> boff(static_cast<size_t>(K));
-    for (int64_t blk = b0; blk < b1; ++blk) {
-      float* acc = partial + blk * wsize;
-      const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
-      for (int64_t it = it0; it < it1; ++it) {
-        const int64_t n = it / nt, ti = it % nt;
-        const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
-        const float* col;
-        int64_t ldb;
-        if (s.pointwise) {
-          col = x + n * s.C * HW + l0;
-          ldb = L;
-        } else {
-          float* buf = conv_scratch<float>(size_t(s.C * g.taps() * t), 1);
-          im2col_tile(x + n * s.C * HW, s.C, g, l0, l0 + t, buf, t);
-          col = buf;
-          ldb = t;
+  const int64_t L = g.L(), K = s.K, Ho = g.Ho, Wo = g.Wo;
+  const bool swap = s.pointwise && s.Cg < s.Coutg;
+  const int64_t nvec = swap ? s.Cg : s.Coutg, ntaps = swap ? s.Coutg : K;
+  const WgOuterPlan pl = wg_outer_plan(s, nvec, ntaps);
+  const int64_t Cp = pl.Cp;
+  // The broadcast operand: tap k of image n, group grp, output row oh, column ow at
+  // bsrc + (n·bimg + grp·bgrp) + off[k] + oh·brow + ow.
+  const float* bsrc = x;
+  int64_t bimg = 0, bgrp = 0, brow = 0;
+  std::vector<int64_t> off(static_cast<size_t>(ntaps));
+  if (swap) {
+    bsrc = gy, bimg = s.Cout * L, bgrp = s.Coutg * L, brow = Wo;
+    for (int64_t o = 0; o < ntaps; ++o) off[size_t(o)] = o * L;
+  } else if (s.pointwise) {
+    bimg = s.C * L, bgrp = s.Cg * L, brow = g.W;
+    for (int64_t c = 0; c < ntaps; ++c) off[size_t(c)] = c * L;
+  } else {
+    const ImplicitLayout lay = implicit_layout(g);
+    float* buf = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
+    implicit_phase_copy(g, lay, x, s.N * s.C, buf);
+    bsrc = buf, bimg = s.C * lay.CP, bgrp = s.Cg * lay.CP, brow = lay.Ws;
+    implicit_offsets(g, lay, s.Cg, off.data());
+  }
+  // The vectorised operand, transposed: [n][l][Cp] from nvec planes of L per image and group.
+  const float* vsrc = swap ? x : gy;
+  const int64_t vimg = swap ? s.C * L : s.Cout * L, vgrp = nvec * L;
+  float* vt = conv_scratch<float>(size_t(s.N * L * Cp), 9);
+  float* part = conv_scratch<float>(size_t(pl.P * ntaps * Cp), 10);
+  for (int64_t grp = 0; grp < s.groups; ++grp) {
+    const int64_t pb = 256, npb = (L + pb - 1) / pb;  // blocks of 256 positions
+    parallel_for(0, s.N * npb, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t b = b0; b < b1; ++b) {
+        const int64_t n = b / npb, l0 = (b % npb) * pb, l1 = std::min(L, l0 + pb);
+        float* d = vt + (n * L + l0) * Cp;
+        transpose_2d(vsrc + n * vimg + grp * vgrp + l0, L, d, Cp, nvec, l1 - l0);
+        if (Cp > nvec)
+          for (int64_t l = l0; l < l1; ++l) std::fill_n(d + (l - l0) * Cp + nvec, Cp - nvec, 0.f);
+      }
+    });
+    parallel_for(0, pl.units, pl.grain, [&](int64_t u0, int64_t u1) {
+      const float* bp[12];
+      for (int64_t u = u0; u < u1;) {
+        const int64_t p = u / pl.items, i0 = u % pl.items, i1 = std::min(pl.items, i0 + (u1 - u));
+        const int64_t t0 = p * pl.T / pl.P, t1 = (p + 1) * pl.T / pl.P;
+        for (int64_t t = t0; t < t1; ++t) {
+          const int64_t n = t / pl.tpi, oh0 = (t % pl.tpi) * pl.tile_rows;
+          const int64_t rows = std::min(Ho, oh0 + pl.tile_rows) - oh0;
+          const float* bn = bsrc + n * bimg + grp * bgrp + oh0 * brow;
+          for (int64_t it = i0; it < i1; ++it) {
+            const int64_t tc = it / pl.nob, ob = it % pl.nob;
+            const int64_t j0 = tc * pl.nb, nbj = std::min(pl.nb, ntaps - j0);
+            const int64_t v0 = ob * pl.ov_base + std::min(ob, pl.ov_rem), ov = pl.ov_base + (ob < pl.ov_rem);
+            for (int64_t j = 0; j < nbj; ++j) bp[j] = bn + off[size_t(j0 + j)];
+            wg_outer_for(ov, nbj)(vt + (n * L + oh0 * Wo) * Cp + 16 * v0, Cp, bp, brow, rows, Wo,
+                                  part + (p * ntaps + j0) * Cp + 16 * v0, Cp, t == t0);
+          }
         }
-        for (int64_t k = 0; k < K; ++k) boff[size_t(k)] = k * ldb;
-        for (int64_t grp = 0; grp < G; ++grp)
-          gemm_nt_dot_avx512(s.Coutg, K, t, gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, col + grp * K * ldb,
-                             boff.data(), acc + grp * s.Coutg * K, K, it != it0);
+        u += i1 - i0;
       }
+    });
+    // The parts added in order: gW[o][k] = Σ_p part[p][k][o] (swapped: Σ_p part[p][o][c]).
+    float* gwg = gw + grp * s.Coutg * K;
+    if (swap) {
+      parallel_for(0, s.Coutg, 16, [&](int64_t o0, int64_t o1) {
+        for (int64_t o = o0; o < o1; ++o)
+          for (int64_t c = 0; c < K; ++c) {
+            float v = part[o * Cp + c];
+            for (int64_t p = 1; p < pl.P; ++p) v += part[(p * ntaps + o) * Cp + c];
+            gwg[o * K + c] = v;
+          }
+      });
+    } else {
+      parallel_for(0, s.Coutg, 16, [&](int64_t o0, int64_t o1) {
+        for (int64_t k = 0; k < K; ++k)
+          for (int64_t o = o0; o < o1; ++o) {
+            float v = part[k * Cp + o];
+            for (int64_t p = 1; p < pl.P; ++p) v += part[(p * ntaps + k) * Cp + o];
+            gwg[o * K + k] = v;
+          }
+      });
     }
-  });
-  parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
-    for (int64_t i = a; i < b; ++i) {
-      float v = partial[i];
-      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[blk * wsize + i];
-      gw[i] = v;
-    }
-  });
-}
-// Weight gradient over the implicit layout (any stride): gW_g[o][k] = Σ_q gYp[o][q] · xph[q + off[k]] over the padded
-// positions q, gYp being gY spread onto them with zeros in the junk columns — the im2col rows are read in place.
-// Items of kWgTile positions per image, in blocks of consecutive items, one partial sum per block (in block order).
-#ifndef GATEDRCCB_CONV_WGT
-#define GATEDRCCB_CONV_WGT 1024
-#endif
-constexpr int64_t kWgTile = GATEDRCCB_CONV_WGT;
-
-inline void conv_backward_weight_implicit_avx512(const ConvSpec& s, const float* gy, const float* x, float* gw) {
-  const Window2d& g = s.g;
-  const int64_t L = g.L(), G = s.groups, K = s.K;
-  const ImplicitLayout lay = implicit_layout(g);
-  if (s.N > 1) {  // one image at a time (bounded scratch), the images' sums added in order
-    ConvSpec one = s;
-    one.N = 1;
-    float* img = conv_scratch<float>(size_t(s.Cout * K), 8);
-    for (int64_t n = 0; n < s.N; ++n) {
-      float* dst = n == 0 ? gw : img;
-      conv_backward_weight_implicit_avx512(one, gy + n * s.Cout * L, x + n * s.C * g.H * g.W, dst);
-      if (n > 0) {
-        const float* src = img;
-        parallel_for(0, s.Cout * K, 4096, [&](int64_t a, int64_t b) {
-          for (int64_t i = a; i < b; ++i) gw[i] += src[i];
-        });
-      }
-    }
-    return;
   }
-  float* xph = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
-  implicit_phase_copy(g, lay, x, s.N * s.C, xph);
-  const int64_t lda = (lay.Lp + 15) / 16 * 16;
-  float* gyp = conv_scratch<float>(size_t(s.N * s.Cout * lda + 16), 9);
-  parallel_for(0, s.N * s.Cout, 1, [&](int64_t b0, int64_t b1) {
-    for (int64_t pl = b0; pl < b1; ++pl) {
-      float* d = gyp + pl * lda;
-      const float* src = gy + pl * L;
-      for (int64_t oh = 0; oh < g.Ho; ++oh) {
-        std::memcpy(d + oh * lay.Ws, src + oh * g.Wo, size_t(g.Wo) * sizeof(float));
-        if (oh + 1 < g.Ho) std::fill_n(d + oh * lay.Ws + g.Wo, lay.Ws - g.Wo, 0.f);
-      }
-      std::fill_n(d + lay.Lp, lda - lay.Lp, 0.f);
-    }
-  });
-  std::vector<int64_t> off(static_cast<size_t>(K));
-  implicit_offsets(g, lay, s.Cg, off.data());
-  // About kWgTile positions per tile, the tile count rounded to a multiple of 8 (or of 2 below 8), so that the
-  // blocks below split evenly over 2 threads.
-  int64_t nt = (lay.Lp + kWgTile - 1) / kWgTile;
-  nt = nt > 8 ? (nt + 4) / 8 * 8 : nt > 1 ? (nt + 1) / 2 * 2 : nt;
-  const int64_t wt = ((lay.Lp + nt - 1) / nt + 15) / 16 * 16;
-  nt = (lay.Lp + wt - 1) / wt;
-  const int64_t items = s.N * nt;
-  const int64_t per = (items + 7) / 8;
-  const int64_t nblk = (items + per - 1) / per;
-  const int64_t wsize = s.Cout * K;
-  float* partial = conv_scratch<float>(size_t(nblk * wsize), 10);
-  parallel_for(0, nblk, 1, [&](int64_t b0, int64_t b1) {
-    for (int64_t blk = b0; blk < b1; ++blk) {
-      float* acc = partial + blk * wsize;
-      const int64_t it0 = blk * per, it1 = std::min(items, it0 + per);
-      for (int64_t it = it0; it < it1; ++it) {
-        const int64_t n = it / nt, q0 = (it % nt) * wt, t = std::min(lay.Lp, q0 + wt) - q0;
-        for (int64_t grp = 0; grp < G; ++grp)
-          gemm_nt_dot_avx512(s.Coutg, K, t, gyp + (n * s.Cout + grp * s.Coutg) * lda + q0, lda,
-                             xph + (n * s.C + grp * s.Cg) * lay.CP + q0, off.data(), acc + grp * s.Coutg * K, K,
-                             it != it0);
-      }
-    }
-  });
-  parallel_for(0, wsize, 4096, [&](int64_t a, int64_t b) {
-    for (int64_t i = a; i < b; ++i) {
-      float v = partial[i];
-      for (int64_t blk = 1; blk < nblk; ++blk) v += partial[blk * wsize + i];
-      gw[i] = v;
-    }
-  });
 }
 #endif
 
@@ -1088,7 +1097,7 @@ inline void conv_backward_weight_depthwise_avx512(const ConvSpec& s, const float
         }
       }
 #pragma GCC unroll 16
-      for (int t = 0; t < KH * KW; ++t) gw[oc * KH * KW + t] = _mm512_reduce_add_ps(acc[t]);
+      for (int t = 0; t < KH * KW; ++t) gw[oc * KH * KW + t] = hsum_ps(acc[t]);
     }
   });
 }
@@ -1367,10 +1376,7 @@ bool use_avx512_backward_weight(const ConvSpec& s, const T* gy, const T* x, T* g
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    if (implicit_forward_ok(s) && !s.pointwise)
-      conv_backward_weight_implicit_avx512(s, gy, x, gw);
-    else
-      conv_backward_weight_avx512(s, gy, x, gw);
+    conv_backward_weight_outer_avx512(s, gy, x, gw);
     return true;
   }
 #endif
