@@ -729,9 +729,9 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
 // No horizontal sums and no misaligned vector loads (the taps are scalar broadcasts), so the kernel runs at the
 // FMA limit (215-221 GFLOP/s of ~224 measured in isolation), where the dot-product form (vectors along the
 // positions) lost ~20 % to one horizontal sum per output and tile.
-// Work: (tap chunk, channel block) items × P position parts (P > 1 only when there are too few items to share), each
-// unit owning its outputs; a unit sums its tiles in order into its part's gWᵀ (K × Cp), the parts are added in order
-// at the end. Everything depends on the sizes only: bitwise identical results for any thread count.
+// Work: (tap chunk, channel block) items, each owning its outputs and summing the tiles in order into gWᵀ (K × Cp);
+// with fewer than 16 items, 16 position parts instead, each running every item into its own gWᵀ, the parts added
+// in order at the end. Everything depends on the sizes only: bitwise identical results for any thread count.
 // Floats of the transposed operand per tile (0: the default, 98304 = 384 KiB, which stays in L2 while every item
 // of the tile reads it); a knob for tests (many tiles on small shapes) and bench/ experiments.
 inline int64_t& conv_wg_tile_floats() {
@@ -812,7 +812,7 @@ struct WgOuterPlan {
   int64_t Cp = 0, nob = 0, ov_base = 0, ov_rem = 0;  // channel blocks: the first ov_rem have ov_base + 1 vectors
   int64_t nb = 0, ntc = 0, items = 0;                // taps per chunk, chunks, items = chunks × channel blocks
   int64_t tile_rows = 0, tpi = 0, T = 0, P = 1;      // output rows per tile, tiles per image, tiles, parts
-  int64_t units = 0, grain = 1;                      // units = P × items, parallel_for grain
+  int64_t blocks = 1;                                // P > 1: one per part; else items in blocks of ±1
 };
 inline WgOuterPlan wg_outer_plan(const ConvSpec& s, int64_t nvec, int64_t ntaps) {
   WgOuterPlan pl;
@@ -824,14 +824,19 @@ inline WgOuterPlan wg_outer_plan(const ConvSpec& s, int64_t nvec, int64_t ntaps)
   pl.nb = ovmax == 4 ? 6 : ovmax == 3 ? 8 : 12;
   pl.ntc = (ntaps + pl.nb - 1) / pl.nb;
   pl.items = pl.ntc * pl.nob;
+  // 16 position parts instead (one block each, tiles small enough for >= 4 per part, so that parts differ by
+  // <= 25 %) where there are fewer than 16 items, or where 16 partial gWᵀ are small next to the transposed operand
+  // (the stems, convf1: few taps over many positions), which each part then transposes tile by tile in cache.
+  const int64_t rows = s.N * s.g.Ho;
+  pl.P = pl.items < 16 || 16 * 4 * ntaps <= s.N * s.g.L() ? std::min<int64_t>(rows, 16) : 1;
   const int64_t tile = conv_wg_tile_floats() > 0 ? conv_wg_tile_floats() : 98304;
-  pl.tile_rows = std::clamp<int64_t>(tile / pl.Cp / std::max<int64_t>(s.g.Wo, 1), 1, s.g.Ho);
+  int64_t tr = tile / pl.Cp / std::max<int64_t>(s.g.Wo, 1);
+  if (pl.P > 1) tr = std::min(tr, rows / (4 * pl.P));
+  pl.tile_rows = std::clamp<int64_t>(tr, 1, s.g.Ho);
   pl.tpi = (s.g.Ho + pl.tile_rows - 1) / pl.tile_rows;
   pl.T = s.N * pl.tpi;
-  // Fewer than 8 items: split the positions too, so that the work still spreads over the threads.
-  pl.P = pl.items >= 8 ? 1 : std::min(pl.T, (8 + pl.items - 1) / pl.items);
-  pl.units = pl.P * pl.items;
-  pl.grain = pl.units <= 16 ? 1 : (pl.units + 15) / 16;
+  pl.P = std::min(pl.P, pl.T);
+  pl.blocks = pl.P > 1 ? pl.P : std::min<int64_t>(pl.items, 16);
   return pl;
 }
 
@@ -866,40 +871,61 @@ inline void conv_backward_weight_outer_avx512(const ConvSpec& s, const float* gy
   // The vectorised operand, transposed: [n][l][Cp] from nvec planes of L per image and group.
   const float* vsrc = swap ? x : gy;
   const int64_t vimg = swap ? s.C * L : s.Cout * L, vgrp = nvec * L;
-  float* vt = conv_scratch<float>(size_t(s.N * L * Cp), 9);
   float* part = conv_scratch<float>(size_t(pl.P * ntaps * Cp), 10);
   for (int64_t grp = 0; grp < s.groups; ++grp) {
-    const int64_t pb = 256, npb = (L + pb - 1) / pb;  // blocks of 256 positions
-    parallel_for(0, s.N * npb, 1, [&](int64_t b0, int64_t b1) {
-      for (int64_t b = b0; b < b1; ++b) {
-        const int64_t n = b / npb, l0 = (b % npb) * pb, l1 = std::min(L, l0 + pb);
-        float* d = vt + (n * L + l0) * Cp;
-        transpose_2d(vsrc + n * vimg + grp * vgrp + l0, L, d, Cp, nvec, l1 - l0);
-        if (Cp > nvec)
-          for (int64_t l = l0; l < l1; ++l) std::fill_n(d + (l - l0) * Cp + nvec, Cp - nvec, 0.f);
-      }
-    });
-    parallel_for(0, pl.units, pl.grain, [&](int64_t u0, int64_t u1) {
+    // Positions [l0, l1) of image n of the vectorised operand, transposed into d ([l - l0][Cp], zero lanes).
+    const auto transpose_rows = [&](int64_t n, int64_t l0, int64_t l1, float* d) {
+      transpose_2d(vsrc + n * vimg + grp * vgrp + l0, L, d, Cp, nvec, l1 - l0);
+      if (Cp > nvec)
+        for (int64_t l = l0; l < l1; ++l) std::fill_n(d + (l - l0) * Cp + nvec, Cp - nvec, 0.f);
+    };
+    // Items [i0, i1) on tile t, the transposed operand of the tile at vtile; first: the part's first tile.
+    const auto run_items = [&](int64_t t, const float* vtile, int64_t i0, int64_t i1, float* pacc, bool first) {
+      const int64_t n = t / pl.tpi, oh0 = (t % pl.tpi) * pl.tile_rows;
+      const int64_t rows = std::min(Ho, oh0 + pl.tile_rows) - oh0;
+      const float* bn = bsrc + n * bimg + grp * bgrp + oh0 * brow;
       const float* bp[12];
-      for (int64_t u = u0; u < u1;) {
-        const int64_t p = u / pl.items, i0 = u % pl.items, i1 = std::min(pl.items, i0 + (u1 - u));
-        const int64_t t0 = p * pl.T / pl.P, t1 = (p + 1) * pl.T / pl.P;
-        for (int64_t t = t0; t < t1; ++t) {
-          const int64_t n = t / pl.tpi, oh0 = (t % pl.tpi) * pl.tile_rows;
-          const int64_t rows = std::min(Ho, oh0 + pl.tile_rows) - oh0;
-          const float* bn = bsrc + n * bimg + grp * bgrp + oh0 * brow;
-          for (int64_t it = i0; it < i1; ++it) {
-            const int64_t tc = it / pl.nob, ob = it % pl.nob;
-            const int64_t j0 = tc * pl.nb, nbj = std::min(pl.nb, ntaps - j0);
-            const int64_t v0 = ob * pl.ov_base + std::min(ob, pl.ov_rem), ov = pl.ov_base + (ob < pl.ov_rem);
-            for (int64_t j = 0; j < nbj; ++j) bp[j] = bn + off[size_t(j0 + j)];
-            wg_outer_for(ov, nbj)(vt + (n * L + oh0 * Wo) * Cp + 16 * v0, Cp, bp, brow, rows, Wo,
-                                  part + (p * ntaps + j0) * Cp + 16 * v0, Cp, t == t0);
+      for (int64_t it = i0; it < i1; ++it) {
+        const int64_t tc = it / pl.nob, ob = it % pl.nob;
+        const int64_t j0 = tc * pl.nb, nbj = std::min(pl.nb, ntaps - j0);
+        const int64_t v0 = ob * pl.ov_base + std::min(ob, pl.ov_rem), ov = pl.ov_base + (ob < pl.ov_rem);
+        for (int64_t j = 0; j < nbj; ++j) bp[j] = bn + off[size_t(j0 + j)];
+        wg_outer_for(ov, nbj)(vtile + 16 * v0, Cp, bp, brow, rows, Wo, pacc + j0 * Cp + 16 * v0, Cp, first);
+      }
+    };
+    if (pl.P == 1) {
+      // Many items: the whole operand transposed once ([n][l][Cp], blocks of 256 positions), then blocks of
+      // consecutive items, each over every tile.
+      float* vt = conv_scratch<float>(size_t(s.N * L * Cp), 9);
+      const int64_t pb = 256, npb = (L + pb - 1) / pb;
+      parallel_for(0, s.N * npb, 1, [&](int64_t b0, int64_t b1) {
+        for (int64_t b = b0; b < b1; ++b) {
+          const int64_t n = b / npb, l0 = (b % npb) * pb;
+          transpose_rows(n, l0, std::min(L, l0 + pb), vt + (n * L + l0) * Cp);
+        }
+      });
+      parallel_for(0, pl.blocks, 1, [&](int64_t b0, int64_t b1) {
+        const int64_t i0 = b0 * pl.items / pl.blocks, i1 = b1 * pl.items / pl.blocks;
+        for (int64_t t = 0; t < pl.T; ++t) {
+          const int64_t n = t / pl.tpi, l0 = (t % pl.tpi) * pl.tile_rows * Wo;
+          run_items(t, vt + (n * L + l0) * Cp, i0, i1, part, t == 0);
+        }
+      });
+    } else {
+      // One block per position part, which transposes its own tiles (into a per-thread buffer) and runs every
+      // item on them.
+      parallel_for(0, pl.P, 1, [&](int64_t p0, int64_t p1) {
+        float* vtile = conv_scratch<float>(size_t(pl.tile_rows * Wo * Cp), 11);
+        for (int64_t p = p0; p < p1; ++p) {
+          const int64_t t0 = p * pl.T / pl.P, t1 = (p + 1) * pl.T / pl.P;
+          for (int64_t t = t0; t < t1; ++t) {
+            const int64_t n = t / pl.tpi, l0 = (t % pl.tpi) * pl.tile_rows * Wo;
+            transpose_rows(n, l0, std::min(L, l0 + pl.tile_rows * Wo), vtile);
+            run_items(t, vtile, 0, pl.items, part + p * ntaps * Cp, t == t0);
           }
         }
-        u += i1 - i0;
-      }
-    });
+      });
+    }
     // The parts added in order: gW[o][k] = Σ_p part[p][k][o] (swapped: Σ_p part[p][o][c]).
     float* gwg = gw + grp * s.Coutg * K;
     if (swap) {
