@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/conv2d.hpp>
@@ -117,7 +118,8 @@ TEST_CASE("conv2d: 3x3 box filter on a known image") {
 TEST_CASE("conv2d: forward matches the naive definition for every option") {
   uint64_t seed = 1;
   for (const auto& c : cases()) {
-    CAPTURE(c.name);
+    const std::string case_name = c.name;
+    CAPTURE(case_name);
     TD x = gradcheck::uniform(c.x, seed++), w = gradcheck::uniform(c.w, seed++);
     TD b = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TD ref = naive_conv(x, w, b, c.o);
@@ -175,7 +177,8 @@ TEST_CASE("conv2d: pointwise and depthwise fast paths agree with the general pat
                                {"depthwise 1x7 pad (0,3)", {1, 3, 5, 67}, {3, 1, 1, 7}, {1, {0, 3}, 1, 3}},
                                {"depthwise 5x1 narrow", {1, 3, 9, 5}, {3, 1, 5, 1}, {1, {2, 0}, 1, 3}}};
   for (const auto& f : fps) {
-    CAPTURE(f.name);
+    const std::string case_name = f.name;
+    CAPTURE(case_name);
     std::vector<TF> gx, gw, gb, ys;
     for (auto path : {ConvPath::Auto, ConvPath::General}) {
       auto xd = gradcheck::uniform(f.x, 1).to_vector();
@@ -278,6 +281,11 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"phased input gradient 3x3 s2 odd", {2, 32, 11, 35}, {3, 32, 3, 3}, false, {2, 1, 1, 1}});
   cs.push_back({"phased input gradient 2x2 s2 p0", {1, 32, 8, 40}, {4, 32, 2, 2}, true, {2, 0, 1, 1}});
   cs.push_back({"phased input gradient 4x4 s2 p1 groups 2", {1, 64, 9, 38}, {6, 32, 4, 4}, true, {2, 1, 1, 2}});
+  // Column phases interleaved into whole gX rows: two at a time with vectors (stride 2 above), three by the
+  // generic loop, one (row stride only).
+  cs.push_back({"phased input gradient 3x3 s3 p1", {1, 32, 10, 50}, {4, 32, 3, 3}, true, {3, 1, 1, 1}});
+  cs.push_back({"phased input gradient 3x3 s(2,1) p1", {1, 32, 9, 36}, {3, 32, 3, 3}, true, {{2, 1}, 1, 1, 1}});
+  cs.push_back({"phased input gradient 3x3 s2, width 67", {1, 32, 5, 67}, {3, 32, 3, 3}, true, {2, 1, 1, 1}});
   cs.push_back({"implicit GEMM rows of 12, padded 16", {1, 3, 6, 12}, {4, 3, 5, 5}, true, {1, 2, 1, 1}});
   cs.push_back({"implicit GEMM rows of 11, padded 17", {1, 2, 6, 11}, {3, 2, 7, 7}, false, {1, 3, 1, 1}});
   cs.push_back({"panel im2col 3x3 width 37", {1, 5, 6, 37}, {9, 5, 3, 3}, true, {1, 1, 1, 1}});
@@ -291,7 +299,8 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"stem 3x3 3->32 stride 2", {1, 3, 18, 70}, {32, 3, 3, 3}, true, {2, 1, 1, 1}});
   uint64_t seed = 500;
   for (const auto& c : cs) {
-    CAPTURE(c.name);
+    const std::string case_name = c.name;
+    CAPTURE(case_name);
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TD ref = naive_conv(xd, wd, bd, c.o);

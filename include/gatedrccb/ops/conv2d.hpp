@@ -608,6 +608,23 @@ inline GradPhase grad_phase(int64_t a, int64_t p, int64_t k, int64_t st) {
   return r;
 }
 
+// d[2v] = s0[v], d[2v + 1] = s1[v] for 2v (+ 1) < W (null source: zeros).
+inline void interleave2(const float* s0, const float* s1, float* d, int64_t W) {
+  const __m512i lo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+  const __m512i hi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+  int64_t v = 0;
+  if (s0 && s1)
+    for (; 2 * v + 32 <= W; v += 16) {
+      const __m512 a = _mm512_loadu_ps(s0 + v), b = _mm512_loadu_ps(s1 + v);
+      _mm512_storeu_ps(d + 2 * v, _mm512_permutex2var_ps(a, lo, b));
+      _mm512_storeu_ps(d + 2 * v + 16, _mm512_permutex2var_ps(a, hi, b));
+    }
+  for (; 2 * v < W; ++v) {
+    d[2 * v] = s0 ? s0[v] : 0.f;
+    if (2 * v + 1 < W) d[2 * v + 1] = s1 ? s1[v] : 0.f;
+  }
+}
+
 inline bool phased_backward_input_ok(const ConvSpec& s) {
   const Window2d& g = s.g;
   return (g.sh > 1 || g.sw > 1) && g.dh == 1 && g.dw == 1 && g.sh <= g.kh && g.sw <= g.kw;
@@ -646,19 +663,25 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
   implicit_phase_copy(pg, lay, gy, s.N * s.Cout, gyp);
   float* wt_all = conv_scratch<float>(size_t(s.C * s.Coutg * taps), 5);
   const int64_t HW = g.H * g.W;
-  for (int64_t a = 0; a < g.sh; ++a)
+  // Per row phase a: the sw column phases' convolutions into one buffer, then one pass that interleaves them into
+  // whole rows of gX (each row of gX written once, not once per column phase).
+  std::vector<const float*> src(static_cast<size_t>(g.sw));
+  std::vector<int64_t> src_ld(static_cast<size_t>(g.sw)), src_ws(static_cast<size_t>(g.sw));
+  for (int64_t a = 0; a < g.sh; ++a) {
+    const GradPhase ra = grad_phase(a, g.ph, g.kh, g.sh);
+    const int64_t hs = (g.H - a + g.sh - 1) / g.sh;
+    if (hs <= 0) continue;
+    int64_t total = 0;
     for (int64_t b = 0; b < g.sw; ++b) {
-      const GradPhase ra = grad_phase(a, g.ph, g.kh, g.sh), rb = grad_phase(b, g.pw, g.kw, g.sw);
-      const int64_t hs = (g.H - a + g.sh - 1) / g.sh, ws = (g.W - b + g.sw - 1) / g.sw;
-      if (hs <= 0 || ws <= 0) continue;
-      if (ra.n == 0 || rb.n == 0) {  // no tap reaches these pixels
-        parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
-          for (int64_t pl = b0; pl < b1; ++pl)
-            for (int64_t u = 0; u < hs; ++u)
-              for (int64_t v = 0; v < ws; ++v) gx[pl * HW + (g.sh * u + a) * g.W + g.sw * v + b] = 0.f;
-        });
-        continue;
-      }
+      const GradPhase rb = grad_phase(b, g.pw, g.kw, g.sw);
+      if (ra.n > 0 && rb.n > 0) total += s.N * s.C * (g.Ho + 2 * P - ra.n + 1) * (g.Wo + 2 * Pw - rb.n + 1);
+    }
+    float* out = conv_scratch<float>(size_t(std::max<int64_t>(total, 1)), 6);
+    for (int64_t b = 0; b < g.sw; ++b) {
+      const GradPhase rb = grad_phase(b, g.pw, g.kw, g.sw);
+      src[size_t(b)] = nullptr;  // no tap reaches these pixels: zeros
+      src_ws[size_t(b)] = (g.W - b + g.sw - 1) / g.sw;
+      if (ra.n == 0 || rb.n == 0 || src_ws[size_t(b)] <= 0) continue;
       ConvSpec t = s;
       t.C = s.Cout, t.Cout = s.C, t.Cg = s.Coutg, t.Coutg = s.Cg, t.K = s.Coutg * ra.n * rb.n;
       t.pointwise = t.depthwise = false;
@@ -676,19 +699,35 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
                 wt[((grp * s.Cg + c) * s.Coutg + o) * ra.n * rb.n + ti * rb.n + si] =
                     w[((grp * s.Coutg + o) * s.Cg + c) * taps + i * g.kw + j];
               }
-      const int64_t Lo = t.g.Ho * t.g.Wo;
-      float* out = conv_scratch<float>(size_t(s.N * s.C * Lo), 6);
       conv_forward_implicit_avx512(t, gy, wt, nullptr, out, gyp);
-      const int64_t ua = ra.base + P, vb = rb.base + Pw;
-      parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
-        for (int64_t pl = b0; pl < b1; ++pl)
-          for (int64_t u = 0; u < hs; ++u) {
-            const float* src = out + pl * Lo + (u + ua) * t.g.Wo + vb;
-            float* dst = gx + pl * HW + (g.sh * u + a) * g.W + b;
-            for (int64_t v = 0; v < ws; ++v) dst[g.sw * v] = src[v];
-          }
-      });
+      // Row u of this phase's output plane pl is at src + pl·Lo + u·ld.
+      src[size_t(b)] = out + (ra.base + P) * t.g.Wo + rb.base + Pw;
+      src_ld[size_t(b)] = t.g.Wo;
+      out += s.N * s.C * t.g.Ho * t.g.Wo;
     }
+    // Plane strides of the phase outputs (Lo = Ho_t · ld).
+    std::vector<int64_t> src_pl(static_cast<size_t>(g.sw));
+    for (int64_t b = 0; b < g.sw; ++b) {
+      const GradPhase rb = grad_phase(b, g.pw, g.kw, g.sw);
+      src_pl[size_t(b)] = (g.Ho + 2 * P - ra.n + 1) * (g.Wo + 2 * Pw - rb.n + 1);
+    }
+    parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t pl = b0; pl < b1; ++pl)
+        for (int64_t u = 0; u < hs; ++u) {
+          float* dst = gx + pl * HW + (g.sh * u + a) * g.W;
+          if (g.sw == 2) {
+            const float* s0 = src[0] ? src[0] + pl * src_pl[0] + u * src_ld[0] : nullptr;
+            const float* s1 = src[1] ? src[1] + pl * src_pl[1] + u * src_ld[1] : nullptr;
+            interleave2(s0, s1, dst, g.W);
+            continue;
+          }
+          for (int64_t b = 0; b < g.sw; ++b) {
+            const float* sr = src[size_t(b)] ? src[size_t(b)] + pl * src_pl[size_t(b)] + u * src_ld[size_t(b)] : nullptr;
+            for (int64_t v = 0; v < src_ws[size_t(b)]; ++v) dst[g.sw * v + b] = sr ? sr[v] : 0.f;
+          }
+        }
+    });
+  }
   return true;
 }
 
