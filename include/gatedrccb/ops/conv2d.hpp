@@ -14,11 +14,13 @@
 //    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
 //  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel; strided: W_gᵀ · gY
 //    per channel chunk, then col2im;
-//  * weight gradient: dot products along the (padded) output positions, 4×6 outputs in registers, no packing;
+//  * weight gradient: outer products over the output positions, gYᵀ (16 output channels per vector) times the
+//    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
 //  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
 // Determinism (ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
-// outputs per block; the weight gradient keeps one partial sum per block of (image, tile) items, combined in block
-// order; bias and depthwise weight gradients are computed per channel by one block each.
+// outputs per block; the weight gradient's blocks own disjoint outputs too, or (few taps over many positions) one
+// partial sum per position part, combined in part order; bias and depthwise weight gradients are computed per
+// channel by one block each.
 // detail::conv2d_impl(..., ConvPath::General) forces the general path (the tests' oracle for the fast paths).
 #include <algorithm>
 #include <cstdint>
@@ -27,7 +29,7 @@
 #include <vector>
 
 #include "../core/scratch.hpp"
-#include "correlation_kernels.hpp"
+#include "correlation_kernels.hpp"  // transpose_2d: 16×16 register transposes
 #include "gemm.hpp"
 #include "unfold.hpp"
 
@@ -105,8 +107,8 @@ inline bool& conv_avx512_enabled() {
 
 // A per-thread scratch buffer (core/scratch.hpp; slot: independent buffers for uses alive at the same time),
 // grown on demand and kept for reuse (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the
-// shared VM). 64-byte aligned. Slots 0-3 the GEMM paths' panels and copies; 4-10 the implicit kernels' weights,
-// outputs and partial sums (one slot per buffer).
+// shared VM). 64-byte aligned. Slots 0-3 the GEMM paths' panels and copies; 4-6 the implicit kernels' weights and
+// outputs; 9-11 the weight gradient's transposed operand, partial sums and per-thread tile (one slot per buffer).
 struct ConvScratch;
 template <class T>
 T* conv_scratch(size_t n, int slot) {
