@@ -483,18 +483,18 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   std::vector<int64_t> off(static_cast<size_t>(K));
   implicit_offsets(g, lay, s.Cg, off.data());
   // Tiles of whole panels over the padded positions, from the sizes only: about tile_cols() positions each, an
-  // even number of them (two equal halves for the 2 cores) once there are at least two panels.
-  const int64_t Lp = lay.Lp;
+  // even number of them once there are at least two panels, and the panels spread over the tiles within one (so
+  // that the 2 cores' halves differ by at most a panel, not by the short last tile: 4 % of 3×3 128→128).
+  const int64_t Lp = lay.Lp, np = (Lp + kConvNR - 1) / kConvNR;
   const int64_t tp0 = std::max<int64_t>(s.tile_cols(), kConvNR);
   int64_t nt = (Lp + tp0 - 1) / tp0;
-  if (Lp >= 2 * kConvNR) nt = (nt + 1) / 2 * 2;
-  const int64_t tp = ((Lp + nt - 1) / nt + kConvNR - 1) / kConvNR * kConvNR;
-  nt = (Lp + tp - 1) / tp;
+  if (np >= 2) nt = (nt + 1) / 2 * 2;
+  nt = std::min(nt, np);
   const int64_t kc = kConvKCi * g.kw;
   parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
-      const int64_t q0 = ti * tp, q1 = std::min(Lp, q0 + tp);
+      const int64_t q0 = ti * np / nt * kConvNR, q1 = std::min(Lp, (ti + 1) * np / nt * kConvNR);
       const float* xg = xpad + (n * s.C + grp * s.Cg) * lay.CP;
       float* out = y + (n * s.Cout + grp * s.Coutg) * L;
       const float* apg = ap + grp * mp * K * kConvMR;
