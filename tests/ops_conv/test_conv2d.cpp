@@ -281,6 +281,9 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
   cs.push_back({"phased input gradient 3x3 s2 odd", {2, 32, 11, 35}, {3, 32, 3, 3}, false, {2, 1, 1, 1}});
   cs.push_back({"phased input gradient 2x2 s2 p0", {1, 32, 8, 40}, {4, 32, 2, 2}, true, {2, 0, 1, 1}});
   cs.push_back({"phased input gradient 4x4 s2 p1 groups 2", {1, 64, 9, 38}, {6, 32, 4, 4}, true, {2, 1, 1, 2}});
+  // Pointwise input gradient in (image, group, channel chunk, tile) blocks written straight into gX: two tiles of
+  // 2048 positions (one short), chunks of 64 + 1 channels, two groups, two images.
+  cs.push_back({"pointwise input gradient, tiles x chunks", {2, 130, 40, 70}, {24, 65, 1, 1}, false, {1, 0, 1, 2}});
   // Column phases interleaved into whole gX rows: two at a time with vectors (stride 2 above), three by the
   // generic loop, one (row stride only).
   cs.push_back({"phased input gradient 3x3 s3 p1", {1, 32, 10, 50}, {4, 32, 3, 3}, true, {3, 1, 1, 1}});

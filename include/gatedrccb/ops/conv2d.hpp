@@ -741,6 +741,24 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
   // Chunks of a quarter of the group's channels (at least 64 GEMM rows): few repacks of gY, 4 balanced blocks.
   const int64_t cc = std::min<int64_t>(s.Cg, std::max<int64_t>((64 + taps - 1) / taps, (s.Cg + 3) / 4));
   const int64_t chunks = (s.Cg + cc - 1) / cc;
+  if (s.pointwise) {
+    // gX_g = W_gᵀ · gY_g has no col2im: the tiles write disjoint columns of gX, so (chunk, tile) blocks run in
+    // parallel and the GEMM stores straight into gX (the same sums as through a column buffer).
+    parallel_for(0, s.N * G * chunks * s.tiles, 1, [&](int64_t b0, int64_t b1) {
+      for (int64_t blk = b0; blk < b1; ++blk) {
+        const int64_t ti = blk % s.tiles, ch = blk / s.tiles % chunks, grp = blk / (s.tiles * chunks) % G;
+        const int64_t n = blk / (s.tiles * chunks * G);
+        const int64_t c0 = ch * cc, nc = std::min(s.Cg, c0 + cc) - c0;
+        const int64_t l0 = ti * s.tile_cols(), t = std::min(L, l0 + s.tile_cols()) - l0;
+        float* ap = conv_scratch<float>(size_t((nc + kConvMR) * s.Coutg), 2);
+        pack_cols8(w + grp * s.Coutg * s.K + c0, s.K, nc, s.Coutg, ap);
+        float* bp = conv_scratch<float>(size_t((s.tile_cols() + kConvNR) * s.Coutg), 0);
+        pack_colsNR(gy + (n * s.Cout + grp * s.Coutg) * L + l0, L, s.Coutg, t, bp);
+        gemm_packed_avx512(nc, t, s.Coutg, ap, bp, gx + (n * s.C + grp * s.Cg + c0) * HW + l0, HW, false);
+      }
+    });
+    return;
+  }
   parallel_for(0, s.N * G * chunks, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / (G * chunks), grp = (blk / chunks) % G, ch = blk % chunks;
