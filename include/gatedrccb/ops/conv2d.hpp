@@ -401,25 +401,34 @@ inline bool implicit_forward_ok(const ConvSpec& s) {
 inline void implicit_phase_copy(const Window2d& g, const ImplicitLayout& lay, const float* x, int64_t nplanes,
                                 float* xph) {
   const int64_t Wp = g.W + 2 * g.pw;
-  parallel_for(0, nplanes, 1, [&](int64_t b0, int64_t b1) {
-    for (int64_t pl = b0; pl < b1; ++pl) {
+  const bool unit = g.sh == 1 && g.sw == 1;
+  // Blocks of rows (of the padded plane; strided: of every phase plane) of one input plane: at least 8 blocks, so
+  // that a 3-channel stem input does not copy in 2 + 1 planes' time on 2 cores.
+  const int64_t R = unit ? g.H + 2 * g.ph : lay.Hs;
+  const int64_t nrb = std::min<int64_t>(R, nplanes >= 8 ? 1 : (8 + nplanes - 1) / nplanes);
+  parallel_for(0, nplanes * nrb, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t blk = b0; blk < b1; ++blk) {
+      const int64_t pl = blk / nrb, r0 = blk % nrb * R / nrb, r1 = (blk % nrb + 1) * R / nrb;
       const float* src = x + pl * g.H * g.W;
-      if (g.sh == 1 && g.sw == 1) {
+      if (unit) {
         float* d = xph + pl * lay.CP;
-        std::fill_n(d, g.ph * Wp, 0.f);
-        for (int64_t h = 0; h < g.H; ++h) {
-          float* row = d + (g.ph + h) * Wp;
+        for (int64_t r = r0; r < r1; ++r) {
+          float* row = d + r * Wp;
+          const int64_t h = r - g.ph;
+          if (h < 0 || h >= g.H) {
+            std::fill_n(row, Wp, 0.f);
+            continue;
+          }
           std::fill_n(row, g.pw, 0.f);
           std::memcpy(row + g.pw, src + h * g.W, size_t(g.W) * sizeof(float));
           std::fill_n(row + g.pw + g.W, g.pw, 0.f);
         }
-        std::fill_n(d + (g.ph + g.H) * Wp, lay.PPs - (g.ph + g.H) * Wp, 0.f);
         continue;
       }
       for (int64_t a = 0; a < g.sh; ++a)
         for (int64_t b = 0; b < g.sw; ++b) {
           float* d = xph + pl * lay.CP + (a * g.sw + b) * lay.PPs;
-          for (int64_t r = 0; r < lay.Hs; ++r) {
+          for (int64_t r = r0; r < r1; ++r) {
             const int64_t h = g.sh * r + a - g.ph;
             float* row = d + r * lay.Ws;
             if (h < 0 || h >= g.H) {
