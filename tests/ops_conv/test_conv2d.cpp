@@ -61,6 +61,30 @@ TD naive_conv(const TD& x, const TD& w, const TD& b, const Opt& o) {
   return TD::from_vector({N, Co, Ho, Wo}, y);
 }
 
+// The weight gradient by its definition, gW[oc][c][i][j] = Σ gY[n][oc][oh][ow] · x[n][c][ih][iw], for every option.
+std::vector<double> naive_weight_grad(const TD& x, const TD& gy, const gatedrccb::Shape& ws, const Opt& o) {
+  const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
+  const int64_t Co = ws[0], Cg = ws[1], kh = ws[2], kw = ws[3], Ho = gy.size(2), Wo = gy.size(3);
+  const int64_t Cog = Co / o.groups;
+  auto xv = x.to_vector(), gv = gy.to_vector();
+  std::vector<double> gw(size_t(Co * Cg * kh * kw), 0.0);
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t oc = 0; oc < Co; ++oc)
+      for (int64_t c = 0; c < Cg; ++c)
+        for (int64_t i = 0; i < kh; ++i)
+          for (int64_t j = 0; j < kw; ++j)
+            for (int64_t oh = 0; oh < Ho; ++oh)
+              for (int64_t ow = 0; ow < Wo; ++ow) {
+                const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
+                const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
+                if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
+                gw[size_t(((oc * Cg + c) * kh + i) * kw + j)] +=
+                    gv[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] *
+                    xv[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)];
+              }
+  return gw;
+}
+
 struct ConvCase {
   const char* name;
   gatedrccb::Shape x, w;
@@ -336,27 +360,10 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
 }
 
 TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial sums)") {
-  // The weight gradient keeps one partial sum per block of (image, tile) items in a buffer reused across calls.
-  // 10 items make blocks of 2, i.e. 5 blocks: an earlier version still summed 8, three of them left over from the
-  // previous call (here a batch of 8 with the same weight shape).
-  auto naive_gw = [](const std::vector<float>& x, const std::vector<float>& gy, int64_t N, int64_t C, int64_t Co,
-                     int64_t H, int64_t W) {
-    std::vector<double> gw(size_t(Co * C * 9), 0.0);
-    for (int64_t n = 0; n < N; ++n)
-      for (int64_t o = 0; o < Co; ++o)
-        for (int64_t c = 0; c < C; ++c)
-          for (int64_t i = 0; i < 3; ++i)
-            for (int64_t j = 0; j < 3; ++j)
-              for (int64_t h = 0; h < H; ++h)
-                for (int64_t w = 0; w < W; ++w) {
-                  const int64_t ih = h - 1 + i, iw = w - 1 + j;
-                  if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
-                  gw[size_t(((o * C + c) * 3 + i) * 3 + j)] +=
-                      double(gy[size_t(((n * Co + o) * H + h) * W + w)]) * double(x[size_t(((n * C + c) * H + ih) * W + iw)]);
-                }
-    return gw;
-  };
-  // Width 7: the im2col weight gradient; width 17 (padded rows of 19): the implicit one.
+  // The weight gradient keeps partial sums in a buffer reused across calls: the portable path one per block of
+  // (image, tile) items (10 items make 5 blocks of 2: an earlier version still summed 8, three of them left over from
+  // the previous call, a batch of 8 with the same weight shape); the AVX-512 path one per position part (16 here).
+  // Widths 7 and 17: output rows below and above one vector.
   for (int simd = 1; simd >= 0; --simd)
     for (int64_t W : {7, 17}) {
     CAPTURE(simd);
@@ -368,7 +375,11 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
       TF y = gatedrccb::conv2d(x, w, {}, 1, 1);
       TF gy = TF::randn(y.shape(), g);
       y.backward(gy);
-      auto ref = naive_gw(x.to_vector(), gy.to_vector(), N, 5, 4, 6, W);
+      auto tod = [](const TF& t) {
+        auto v = t.to_vector();
+        return TD::from_vector(t.shape(), std::vector<double>(v.begin(), v.end()));
+      };
+      auto ref = naive_weight_grad(tod(x), tod(gy), {4, 5, 3, 3}, {1, 1, 1, 1});
       auto got = w.grad().to_vector();
       REQUIRE(got.size() == ref.size());
       for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(1e-4));
@@ -383,28 +394,6 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
   // tiles into position parts summed in order; pointwise convolutions with fewer input than output channels swap
   // the roles of x and gY. Each shape below takes a different combination; a small tile knob forces one output row
   // per tile (many tiles, several parts).
-  const auto naive_gw = [](const TD& x, const TD& gy, const gatedrccb::Shape& ws, const Opt& o) {
-    const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
-    const int64_t Co = ws[0], Cg = ws[1], kh = ws[2], kw = ws[3], Ho = gy.size(2), Wo = gy.size(3);
-    const int64_t Cog = Co / o.groups;
-    auto xv = x.to_vector(), gv = gy.to_vector();
-    std::vector<double> gw(size_t(Co * Cg * kh * kw), 0.0);
-    for (int64_t n = 0; n < N; ++n)
-      for (int64_t oc = 0; oc < Co; ++oc)
-        for (int64_t c = 0; c < Cg; ++c)
-          for (int64_t i = 0; i < kh; ++i)
-            for (int64_t j = 0; j < kw; ++j)
-              for (int64_t oh = 0; oh < Ho; ++oh)
-                for (int64_t ow = 0; ow < Wo; ++ow) {
-                  const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
-                  const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
-                  if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
-                  gw[size_t(((oc * Cg + c) * kh + i) * kw + j)] +=
-                      gv[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] *
-                      xv[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)];
-                }
-    return gw;
-  };
   struct S {
     const char* name;
     gatedrccb::Shape x, w;
@@ -430,7 +419,7 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     const TD yd = naive_conv(xd, wd, TD(), c.o);
     const TD gyd = gradcheck::uniform(yd.shape(), seed++);
-    const auto ref = naive_gw(xd, gyd, c.w, c.o);
+    const auto ref = naive_weight_grad(xd, gyd, c.w, c.o);
     auto tof = [](const TD& t) {
       auto v = t.to_vector();
       return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));

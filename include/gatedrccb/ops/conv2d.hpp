@@ -677,7 +677,8 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
   // Per row phase a: the sw column phases' convolutions into one buffer, then one pass that interleaves them into
   // whole rows of gX (each row of gX written once, not once per column phase).
   std::vector<const float*> src(static_cast<size_t>(g.sw));
-  std::vector<int64_t> src_ld(static_cast<size_t>(g.sw)), src_ws(static_cast<size_t>(g.sw));
+  std::vector<int64_t> src_ld(static_cast<size_t>(g.sw)), src_pl(static_cast<size_t>(g.sw));
+  std::vector<int64_t> src_ws(static_cast<size_t>(g.sw));
   for (int64_t a = 0; a < g.sh; ++a) {
     const GradPhase ra = grad_phase(a, g.ph, g.kh, g.sh);
     const int64_t hs = (g.H - a + g.sh - 1) / g.sh;
@@ -711,16 +712,11 @@ inline bool conv_backward_input_phased_avx512(const ConvSpec& s, const float* gy
                     w[((grp * s.Coutg + o) * s.Cg + c) * taps + i * g.kw + j];
               }
       conv_forward_implicit_avx512(t, gy, wt, nullptr, out, gyp);
-      // Row u of this phase's output plane pl is at src + pl·Lo + u·ld.
+      // Row u of this phase's output plane pl is at src + pl·src_pl + u·src_ld.
       src[size_t(b)] = out + (ra.base + P) * t.g.Wo + rb.base + Pw;
       src_ld[size_t(b)] = t.g.Wo;
-      out += s.N * s.C * t.g.Ho * t.g.Wo;
-    }
-    // Plane strides of the phase outputs (Lo = Ho_t · ld).
-    std::vector<int64_t> src_pl(static_cast<size_t>(g.sw));
-    for (int64_t b = 0; b < g.sw; ++b) {
-      const GradPhase rb = grad_phase(b, g.pw, g.kw, g.sw);
-      src_pl[size_t(b)] = (g.Ho + 2 * P - ra.n + 1) * (g.Wo + 2 * Pw - rb.n + 1);
+      src_pl[size_t(b)] = t.g.Ho * t.g.Wo;
+      out += s.N * s.C * src_pl[size_t(b)];
     }
     parallel_for(0, s.N * s.C, 1, [&](int64_t b0, int64_t b1) {
       for (int64_t pl = b0; pl < b1; ++pl)
