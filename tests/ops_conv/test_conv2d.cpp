@@ -16,6 +16,7 @@
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/conv2d.hpp>
 
+#include "conv_reference.hpp"
 #include "gradcheck.hpp"
 
 using gatedrccb::Int2;
@@ -24,66 +25,6 @@ using TD = Tensor<double>;
 using TF = Tensor<float>;
 
 namespace {
-
-struct Opt {
-  Int2 stride = 1, padding = 0, dilation = 1;
-  int64_t groups = 1;
-};
-
-// Direct definition of the convolution (cross-correlation), written independently of the library's kernels.
-TD naive_conv(const TD& x, const TD& w, const TD& b, const Opt& o) {
-  const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
-  const int64_t Co = w.size(0), Cg = w.size(1), kh = w.size(2), kw = w.size(3);
-  const int64_t Ho = (H + 2 * o.padding.h - o.dilation.h * (kh - 1) - 1) / o.stride.h + 1;
-  const int64_t Wo = (W + 2 * o.padding.w - o.dilation.w * (kw - 1) - 1) / o.stride.w + 1;
-  (void)C;
-  auto xv = x.to_vector(), wv = w.to_vector();
-  std::vector<double> bv = b.defined() ? b.to_vector() : std::vector<double>(size_t(Co), 0.0);
-  std::vector<double> y(size_t(N * Co * Ho * Wo));
-  const int64_t Cog = Co / o.groups;
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t oc = 0; oc < Co; ++oc)
-      for (int64_t oh = 0; oh < Ho; ++oh)
-        for (int64_t ow = 0; ow < Wo; ++ow) {
-          double s = bv[size_t(oc)];
-          const int64_t grp = oc / Cog;
-          for (int64_t c = 0; c < Cg; ++c)
-            for (int64_t i = 0; i < kh; ++i)
-              for (int64_t j = 0; j < kw; ++j) {
-                const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
-                const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
-                if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
-                s += xv[size_t(((n * x.size(1) + grp * Cg + c) * H + ih) * W + iw)] *
-                     wv[size_t(((oc * Cg + c) * kh + i) * kw + j)];
-              }
-          y[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] = s;
-        }
-  return TD::from_vector({N, Co, Ho, Wo}, y);
-}
-
-// The weight gradient by its definition, gW[oc][c][i][j] = Σ gY[n][oc][oh][ow] · x[n][c][ih][iw], for every option.
-std::vector<double> naive_weight_grad(const TD& x, const TD& gy, const gatedrccb::Shape& ws, const Opt& o) {
-  const int64_t N = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3);
-  const int64_t Co = ws[0], Cg = ws[1], kh = ws[2], kw = ws[3], Ho = gy.size(2), Wo = gy.size(3);
-  const int64_t Cog = Co / o.groups;
-  auto xv = x.to_vector(), gv = gy.to_vector();
-  std::vector<double> gw(size_t(Co * Cg * kh * kw), 0.0);
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t oc = 0; oc < Co; ++oc)
-      for (int64_t c = 0; c < Cg; ++c)
-        for (int64_t i = 0; i < kh; ++i)
-          for (int64_t j = 0; j < kw; ++j)
-            for (int64_t oh = 0; oh < Ho; ++oh)
-              for (int64_t ow = 0; ow < Wo; ++ow) {
-                const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
-                const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
-                if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
-                gw[size_t(((oc * Cg + c) * kh + i) * kw + j)] +=
-                    gv[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] *
-                    xv[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)];
-              }
-  return gw;
-}
 
 struct ConvCase {
   const char* name;

@@ -12,8 +12,10 @@
 //  * forward: an implicit GEMM, an 8×48 register kernel reading the im2col rows in place from a zero-padded
 //    (for strides: phase-split) copy of the input (conv_forward_implicit_avx512); output rows shorter than one
 //    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
-//  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel; strided: W_gᵀ · gY
-//    per channel chunk, then col2im;
+//  * 3×3 stride 1 (one group, >= 16 channels in and out): Winograd F(2×2, 3×3) on the same register kernel,
+//    2.25× fewer FMAs (conv2d_winograd.hpp);
+//  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel (so 3×3 through Winograd
+//    too); strided: by output phases, or W_gᵀ · gY per channel chunk, then col2im;
 //  * weight gradient: outer products over the output positions, gYᵀ (16 output channels per vector) times the
 //    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
 //  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
@@ -564,6 +566,23 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
   });
 }
 
+}  // namespace detail
+}  // namespace gatedrccb
+#include "conv2d_winograd.hpp"  // 3×3 stride 1: Winograd F(2×2, 3×3) on the kernel above
+namespace gatedrccb {
+namespace detail {
+
+// The fp32 forward of every convolution but the depthwise ones: Winograd where it applies, else the implicit GEMM,
+// else im2col panels.
+inline void conv_forward_dense_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias, float* y) {
+  if (conv_winograd_enabled() && winograd_forward_ok(s))
+    conv_forward_winograd_avx512(s, x, w, bias, y);
+  else if (implicit_forward_ok(s))
+    conv_forward_implicit_avx512(s, x, w, bias, y);
+  else
+    conv_forward_avx512(s, x, w, bias, y);
+}
+
 // Tiles as conv_spec chooses them (sizes only), for a spec built by hand.
 inline void set_default_tiles(ConvSpec& t) {
   const int64_t cols = std::clamp<int64_t>((int64_t(1) << 20) / std::max<int64_t>(t.K, 1), 256, 2048);
@@ -597,7 +616,10 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
         float* dst = wt + (grp * s.Cg + c) * t.K + o * taps;
         for (int64_t k = 0; k < taps; ++k) dst[k] = src[taps - 1 - k];
       }
-  conv_forward_implicit_avx512(t, gy, wt, nullptr, gx);
+  if (conv_winograd_enabled() && winograd_forward_ok(t))
+    conv_forward_winograd_avx512(t, gy, wt, nullptr, gx);
+  else
+    conv_forward_implicit_avx512(t, gy, wt, nullptr, gx);
 }
 
 // Strided input gradient (dilation 1) by output phases: the pixels h = sh·u + a of gX receive only the kernel rows
@@ -1431,10 +1453,7 @@ bool use_avx512_forward(const ConvSpec& s, const T* x, const T* w, const T* bias
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    if (implicit_forward_ok(s))
-      conv_forward_implicit_avx512(s, x, w, bias, y);
-    else
-      conv_forward_avx512(s, x, w, bias, y);
+    conv_forward_dense_avx512(s, x, w, bias, y);
     return true;
   }
 #endif
