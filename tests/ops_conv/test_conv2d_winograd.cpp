@@ -1,7 +1,8 @@
-// conv2d's fp32 Winograd F(2×2, 3×3) path (ops/conv2d_winograd.hpp; AVX-512 builds): forward and input gradient
-// against the definition in double over tile grids with ragged edges (odd output sizes, rows of fewer than 16 tiles,
-// masked borders, paddings 0 to 2 and rectangular), channel counts off the 8-row panels, batches; that the op runs
-// it where it applies; and bitwise equal results for 1 and 2 threads over several blocks.
+// conv2d's fp32 Winograd paths (ops/conv2d_winograd.hpp; AVX-512 builds), F(2×2, 3×3) and F(4, 5) for 5×1 and 1×5: the
+// F(4, 5) matrices exact in double; the kernels against the definition in double over tile grids with ragged
+// edges (odd output sizes, rows of fewer than one group, masked borders, paddings 0 to 2 and rectangular, one
+// output row or column), channel counts off the 8-row panels, batches; that the op runs them, forward and input
+// gradient, where the dispatch says so (and not elsewhere); the knob; bitwise equal results for 1 and 2 threads.
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -22,6 +23,8 @@ using TF = gatedrccb::Tensor<float>;
 
 namespace {
 
+namespace d = gatedrccb::detail;
+
 TF to_float(const TD& t) {
   if (!t.defined()) return TF();
   auto v = t.to_vector();
@@ -35,69 +38,128 @@ struct WinoCase {
   Int2 padding;
 };
 
-std::vector<WinoCase> wino_cases() {
-  return {
-      // One tile row group of 4 tiles (a 5×7 output: odd both ways), every load masked at a border.
-      {"5x7, one short group", {1, 16, 5, 7}, {16, 16, 3, 3}, true, {1, 1}},
-      // Odd sizes, two images, C_out off the 8-row panels (the filter transform's zero rows).
-      {"9x37, batch 2, C_out 21", {2, 33, 9, 37}, {21, 33, 3, 3}, true, {1, 1}},
-      // Padding 0: 10×38 outputs, 19 tiles per row = a full group and one of 3 tiles.
-      {"pad 0, 19 tiles per row", {1, 34, 12, 40}, {18, 34, 3, 3}, false, {0, 0}},
-      // Padding 2: the patches reach two rows and columns into the padding.
-      {"pad 2", {1, 32, 6, 33}, {16, 32, 3, 3}, true, {2, 2}},
-      {"pad (1, 0)", {1, 16, 7, 35}, {17, 16, 3, 3}, true, {1, 0}},
-      {"pad (0, 2)", {1, 18, 8, 20}, {16, 18, 3, 3}, false, {0, 2}},
-      // One output row (the tile's second row dropped), one output column.
-      {"one output row", {1, 32, 3, 40}, {16, 32, 3, 3}, true, {0, 1}},
-      {"one output column", {1, 16, 9, 1}, {16, 16, 3, 3}, true, {1, 1}},
-      // Many groups: several blocks and panels, the last panel short; C > 256 (one long K run per GEMM).
-      {"20x70, several blocks", {1, 32, 20, 70}, {40, 32, 3, 3}, true, {1, 1}},
-      {"C 300", {1, 300, 6, 18}, {16, 300, 3, 3}, true, {1, 1}},
-  };
+void check_close(const std::vector<float>& got, const std::vector<double>& ref, double eps) {
+  REQUIRE(got.size() == ref.size());
+  for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(eps));
 }
 
 }  // namespace
 
-TEST_CASE("conv2d Winograd: forward and input gradient agree with the definition") {
-  namespace d = gatedrccb::detail;
+TEST_CASE("conv2d Winograd: the F(4, 5) matrices compute the 5-tap correlation exactly (in double)") {
+  using S = d::WinogradF4K5x1;
+  const TD dv = gradcheck::uniform({8}, 3), gv = gradcheck::uniform({5}, 4);
+  const auto dd = dv.to_vector(), gg = gv.to_vector();
+  double m[8];
+  for (int x = 0; x < 8; ++x) {
+    double u = 0, v = 0;
+    for (int t = 0; t < 5; ++t) u += S::G[x][t] * gg[size_t(t)];
+    for (int i = 0; i < 8; ++i) v += double(S::BT[x][i]) * dd[size_t(i)];
+    m[x] = u * v;
+  }
+  for (int j = 0; j < 4; ++j) {
+    double y = 0, ref = 0;
+    for (int x = 0; x < 8; ++x) y += double(S::AT[j][x]) * m[x];
+    for (int t = 0; t < 5; ++t) ref += gg[size_t(t)] * dd[size_t(j + t)];
+    CHECK(y == doctest::Approx(ref).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("conv2d Winograd: the kernels agree with the definition on ragged tile grids") {
+  const std::vector<WinoCase> cs = {
+      // 3×3, F(2×2, 3×3): one group of 4 tiles (a 5×7 output, odd both ways), every load masked at a border.
+      {"3x3 5x7, one short group", {1, 16, 5, 7}, {16, 16, 3, 3}, true, {1, 1}},
+      {"3x3 9x37, batch 2, C_out 21", {2, 33, 9, 37}, {21, 33, 3, 3}, true, {1, 1}},
+      {"3x3 pad 0, 19 tiles per row", {1, 34, 12, 40}, {18, 34, 3, 3}, false, {0, 0}},
+      {"3x3 pad 2", {1, 32, 6, 33}, {16, 32, 3, 3}, true, {2, 2}},
+      {"3x3 pad (1, 0)", {1, 16, 7, 35}, {17, 16, 3, 3}, true, {1, 0}},
+      {"3x3 pad (0, 2)", {1, 18, 8, 20}, {16, 18, 3, 3}, false, {0, 2}},
+      {"3x3 one output row", {1, 32, 3, 40}, {16, 32, 3, 3}, true, {0, 1}},
+      {"3x3 one output column", {1, 16, 9, 1}, {16, 16, 3, 3}, true, {1, 1}},
+      {"3x3 few channels", {1, 3, 6, 20}, {5, 3, 3, 3}, true, {1, 1}},
+      // Several blocks and panels, the last panel short; C > 256 (one long K run per GEMM).
+      {"3x3 20x70, several blocks", {1, 32, 20, 70}, {40, 32, 3, 3}, true, {1, 1}},
+      {"3x3 C 300", {1, 300, 6, 18}, {16, 300, 3, 3}, true, {1, 1}},
+      // 5×1, F(4, 5): tiles of 4 rows (19 = 4·4 + 3), rows reaching 2 into the padding, a group of 13 columns.
+      {"5x1 19x45", {1, 40, 19, 45}, {20, 40, 5, 1}, true, {2, 0}},
+      {"5x1 pad (1, 2), batch 2", {2, 33, 10, 18}, {17, 33, 5, 1}, false, {1, 2}},
+      {"5x1 pad 0, one tile row short", {1, 32, 7, 16}, {32, 32, 5, 1}, true, {0, 0}},
+      {"5x1 one output row", {1, 16, 5, 30}, {16, 16, 5, 1}, true, {0, 0}},
+      {"5x1 3 rows, pad 2, width 1", {1, 16, 3, 1}, {24, 16, 5, 1}, true, {2, 0}},
+      {"5x1 many blocks, C 260", {1, 260, 24, 50}, {40, 260, 5, 1}, true, {2, 0}},
+      // 1×5, F(4, 5) along the rows: groups of 64 output columns (73 = 64 + 9), 8 masked loads per row.
+      {"1x5 19x75 pad (1, 1)", {1, 40, 19, 75}, {36, 40, 1, 5}, true, {1, 1}},
+      {"1x5 width 5 pad (0, 2)", {1, 16, 3, 5}, {16, 16, 1, 5}, true, {0, 2}},
+      {"1x5 pad 0, batch 2", {2, 33, 4, 70}, {17, 33, 1, 5}, false, {0, 0}},
+      {"1x5 many blocks, C 260", {1, 260, 30, 128}, {40, 260, 1, 5}, true, {0, 2}},
+  };
   uint64_t seed = 900;
-  for (const auto& c : wino_cases()) {
+  for (const auto& c : cs) {
     const std::string case_name = c.name;
     CAPTURE(case_name);
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
-    const Opt o{1, c.padding, 1, 1};
-    const TD ref = naive_conv(xd, wd, bd, o);
+    const TD ref = naive_conv(xd, wd, bd, Opt{1, c.padding, 1, 1});
+    TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
+    const d::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(d::winograd_kernel_applies(s));
+    TF y = TF::empty(ref.shape());
+    d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+    // fp32 against double; each output sums C products per ξ (plus the transforms' few terms). F(4, 5)'s
+    // transforms (coefficients up to 21/4 and 8) cost it about 4× the direct kernel's rounding error.
+    const double grow = std::max(1.0, std::sqrt(double(c.w[1]) / 32.0)) * (c.w[2] * c.w[3] == 5 ? 4.0 : 1.0);
+    check_close(y.to_vector(), ref.to_vector(), 1e-5 * grow);
+  }
+}
+
+TEST_CASE("conv2d Winograd: the op runs it where the dispatch says so, forward and input gradient") {
+  struct OpCase {
+    WinoCase c;
+    bool expect;
+  };
+  const std::vector<OpCase> cs = {
+      {{"3x3 32->40, 20x64", {1, 32, 20, 64}, {40, 32, 3, 3}, true, {1, 1}}, true},
+      {{"3x3 48->32 pad 0, batch 2", {2, 48, 18, 34}, {32, 48, 3, 3}, false, {0, 0}}, true},
+      {{"5x1 64->32 pad (2,0)", {1, 64, 19, 45}, {32, 64, 5, 1}, true, {2, 0}}, true},
+      {{"5x1 32->48 pad (1,0)", {2, 32, 13, 32}, {48, 32, 5, 1}, false, {1, 0}}, true},
+      {{"1x5 64->32 pad (0,2)", {1, 64, 10, 128}, {32, 64, 1, 5}, true, {0, 2}}, true},
+      // Not taken: too few output channels; too much tile padding (a 19×45 output computed as 20×64).
+      {{"3x3 32->16", {1, 32, 20, 64}, {16, 32, 3, 3}, true, {1, 1}}, false},
+      {{"3x3 32->32 at 19x45", {1, 32, 19, 45}, {32, 32, 3, 3}, true, {1, 1}}, false},
+  };
+  uint64_t seed = 1900;
+  for (const auto& oc : cs) {
+    const WinoCase& c = oc.c;
+    const std::string case_name = c.name;
+    CAPTURE(case_name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TF x = to_float(xd).requires_grad_(), w = to_float(wd), b = to_float(bd);
     const d::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_forward_ok(s));
+    REQUIRE(d::winograd_forward_ok(s) == oc.expect);
     TF y = gatedrccb::conv2d(x, w, b, 1, c.padding);
-    // The op ran the Winograd kernel: bitwise the kernel called directly.
+    // Which kernel ran: bitwise the Winograd kernel, or bitwise the implicit GEMM.
     TF yk = TF::empty(y.shape());
-    d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
+    if (oc.expect)
+      d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
+    else
+      d::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
     CHECK(y.to_vector() == yk.to_vector());
-    // fp32 against double: each output sums C products in one lane (plus the transforms' few adds).
-    const double grow = std::max(1.0, std::sqrt(double(c.w[1]) / 32.0));
-    const std::vector<float> yv = y.to_vector();
-    const std::vector<double> rv = ref.to_vector();
-    for (size_t i = 0; i < rv.size(); ++i) REQUIRE(yv[i] == doctest::Approx(rv[i]).epsilon(1e-5 * grow));
-    // Input gradient: with C >= 32 a 3×3 stride-1 conv of gY with the flipped kernel, through Winograd again (its
-    // padding 2 - p: 2, 1 or 0); with fewer input channels the col2im path.
+    const double grow = c.w[2] * c.w[3] == 5 ? 4.0 : 1.0;
+    check_close(y.to_vector(), naive_conv(xd, wd, bd, Opt{1, c.padding, 1, 1}).to_vector(), 1e-5 * grow);
+    // Input gradient: a stride-1 conv of gY with the flipped kernel (padding k-1-p), Winograd again where it
+    // applies (C and C_out >= 32 both ways here).
     const TD gyd = gradcheck::uniform(y.shape(), seed++);
     y.backward(to_float(gyd));
     TD xr = xd.detach().requires_grad_();
     gatedrccb::conv2d(xr, wd, TD(), 1, c.padding).backward(gyd);
-    const std::vector<float> gx = x.grad().to_vector();
-    const std::vector<double> gr = xr.grad().to_vector();
-    const double ggrow = std::max(1.0, std::sqrt(double(c.w[0]) / 32.0));
-    for (size_t i = 0; i < gr.size(); ++i) REQUIRE(gx[i] == doctest::Approx(gr[i]).epsilon(1e-5 * ggrow));
+    check_close(x.grad().to_vector(), xr.grad().to_vector(), 1e-5 * grow);
   }
 }
 
 TEST_CASE("conv2d Winograd: the knob switches to the direct kernel, which agrees to rounding") {
-  namespace d = gatedrccb::detail;
-  TF x = to_float(gradcheck::uniform({1, 24, 11, 29}, 31)), w = to_float(gradcheck::uniform({24, 24, 3, 3}, 32));
-  TF b = to_float(gradcheck::uniform({24}, 33));
+  TF x = to_float(gradcheck::uniform({1, 32, 12, 64}, 31)), w = to_float(gradcheck::uniform({32, 32, 3, 3}, 32));
+  TF b = to_float(gradcheck::uniform({32}, 33));
+  REQUIRE(d::winograd_forward_ok(d::conv_spec(x, w, b, 1, 1, 1, 1, d::ConvPath::Auto)));
   const TF yw = gatedrccb::conv2d(x, w, b, 1, 1);
   d::conv_winograd_enabled() = false;
   const TF yd = gatedrccb::conv2d(x, w, b, 1, 1);
@@ -112,27 +174,31 @@ TEST_CASE("conv2d Winograd: the knob switches to the direct kernel, which agrees
 }
 
 TEST_CASE("conv2d Winograd: bitwise identical for 1 and 2 threads over several blocks") {
-  namespace d = gatedrccb::detail;
-  const gatedrccb::Shape xs{2, 32, 40, 50}, ws{48, 32, 3, 3};
-  TF x0 = to_float(gradcheck::uniform(xs, 41)), w0 = to_float(gradcheck::uniform(ws, 42));
-  TF b0 = to_float(gradcheck::uniform({48}, 43));
-  const d::ConvSpec s = d::conv_spec(x0, w0, b0, 1, 1, 1, 1, d::ConvPath::Auto);
-  REQUIRE(d::winograd_forward_ok(s));
-  REQUIRE(d::winograd_grid(s.g).blocks >= 2);
-  std::vector<float> res[2][2];
-  const int before = gatedrccb::get_num_threads();
-  for (int t = 0; t < 2; ++t) {
-    gatedrccb::set_num_threads(t + 1);
-    TF x = x0.detach().requires_grad_();
-    TF y = gatedrccb::conv2d(x, w0, b0, 1, 1);
-    y.backward(to_float(gradcheck::uniform(y.shape(), 44)));
-    res[t][0] = y.to_vector(), res[t][1] = x.grad().to_vector();
+  for (const Int2 k : {Int2(3, 3), Int2(5, 1), Int2(1, 5)}) {
+    CAPTURE(k.h);
+    CAPTURE(k.w);
+    const gatedrccb::Shape xs{2, 32, 40, 64}, ws{48, 32, k.h, k.w};
+    const Int2 pad((k.h - 1) / 2, (k.w - 1) / 2);
+    TF x0 = to_float(gradcheck::uniform(xs, 41)), w0 = to_float(gradcheck::uniform(ws, 42));
+    TF b0 = to_float(gradcheck::uniform({48}, 43));
+    const d::ConvSpec s = d::conv_spec(x0, w0, b0, 1, pad, 1, 1, d::ConvPath::Auto);
+    REQUIRE(d::winograd_forward_ok(s));
+    REQUIRE(d::winograd_grid(s.g).blocks >= 2);
+    std::vector<float> res[2][2];
+    const int before = gatedrccb::get_num_threads();
+    for (int t = 0; t < 2; ++t) {
+      gatedrccb::set_num_threads(t + 1);
+      TF x = x0.detach().requires_grad_();
+      TF y = gatedrccb::conv2d(x, w0, b0, 1, pad);
+      y.backward(to_float(gradcheck::uniform(y.shape(), 44)));
+      res[t][0] = y.to_vector(), res[t][1] = x.grad().to_vector();
+    }
+    gatedrccb::set_num_threads(before);
+    CHECK(res[0][0] == res[1][0]);
+    CHECK(res[0][1] == res[1][1]);
   }
-  gatedrccb::set_num_threads(before);
-  CHECK(res[0][0] == res[1][0]);
-  CHECK(res[0][1] == res[1][1]);
 }
 
 #else
-TEST_CASE("conv2d Winograd: not compiled in (no AVX-512)") { MESSAGE("Winograd path needs AVX-512; skipped"); }
+TEST_CASE("conv2d Winograd: not compiled in (no AVX-512)") { MESSAGE("the Winograd kernels need AVX-512; skipped"); }
 #endif

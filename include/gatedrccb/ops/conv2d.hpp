@@ -12,10 +12,10 @@
 //  * forward: an implicit GEMM, an 8×48 register kernel reading the im2col rows in place from a zero-padded
 //    (for strides: phase-split) copy of the input (conv_forward_implicit_avx512); output rows shorter than one
 //    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
-//  * 3×3 stride 1 (one group, >= 16 channels in and out): Winograd F(2×2, 3×3) on the same register kernel,
-//    2.25× fewer FMAs (conv2d_winograd.hpp);
-//  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel (so 3×3 through Winograd
-//    too); strided: by output phases, or W_gᵀ · gY per channel chunk, then col2im;
+//  * 3×3 and 5×1 stride 1 (one group, >= 32 channels in and out, little tile padding): Winograd F(2×2, 3×3) and
+//    F(4, 5) on the same register kernel, 2.25× and 2.5× fewer FMAs (conv2d_winograd.hpp);
+//  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel (so through Winograd
+//    too where that applies); strided: by output phases, or W_gᵀ · gY per channel chunk, then col2im;
 //  * weight gradient: outer products over the output positions, gYᵀ (16 output channels per vector) times the
 //    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
 //  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
@@ -568,7 +568,7 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
 
 }  // namespace detail
 }  // namespace gatedrccb
-#include "conv2d_winograd.hpp"  // 3×3 stride 1: Winograd F(2×2, 3×3) on the kernel above
+#include "conv2d_winograd.hpp"  // 3×3 and 5×1 stride 1: Winograd on the kernel above
 namespace gatedrccb {
 namespace detail {
 

@@ -1,178 +1,376 @@
 #pragma once
 // Part of conv2d.hpp (included there after the AVX-512 register kernel, whose helpers it uses; not a header of its
-// own): fp32 3×3 stride-1 convolutions by Winograd's minimal filtering F(2×2, 3×3) (Lavin & Gray, "Fast Algorithms
-// for Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1). Every 2×2 block ("tile") of one output plane is
-//   Y = Aᵀ [ Σ_c (G g_kc Gᵀ) ⊙ (Bᵀ d_c B) ] A,
-// d_c the 4×4 input patch of channel c under the tile (zero outside the image), g_kc the 3×3 kernel from c to
-// output channel k, and
-//   Bᵀ = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1],  G = [1 0 0; ½ ½ ½; ½ -½ ½; 0 0 1],  Aᵀ = [1 1 1 0; 0 1 -1 -1].
-// Over a panel of tiles the bracket is 16 independent GEMMs, one per element ξ of the 4×4 transformed patch:
-// M_ξ (C_out × tiles) = U_ξ (C_out × C) · V_ξ (C × tiles), 16 multiplies per (tile, c, k) where the direct
-// convolution has 36: 2.25× fewer FMAs, run by the same 8×48 register kernel as the implicit GEMM. The transforms
-// are adds and permutes (a few % of the work): the input patches are read straight from x with masked loads (no
-// padded copy), 16 tiles of a tile row per vector; the output transform adds the bias and interleaves the tiles'
-// columns back into whole output rows.
+// own): fp32 stride-1 convolutions by Winograd's minimal filtering (Lavin & Gray, "Fast Algorithms for
+// Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1), two schemes:
+//  * 3×3 by F(2×2, 3×3): every 2×2 block ("tile") of one output plane is
+//      Y = Aᵀ [ Σ_c (G g_kc Gᵀ) ⊙ (Bᵀ d_c B) ] A,
+//    d_c the 4×4 input patch of channel c under the tile (zero outside the image), g_kc the 3×3 kernel from c to
+//    output channel k, Bᵀ = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1], G = [1 0 0; ½ ½ ½; ½ -½ ½; 0 0 1],
+//    Aᵀ = [1 1 1 0; 0 1 -1 -1]: 16 multiplies per (tile, c, k) where the direct convolution has 36 (2.25×);
+//  * 5×1 (the GRU's vertical kernel) by F(4, 5) along the columns: tiles of 4 output rows of one column,
+//    y = Aᵀ [ Σ_c (G g_kc) ⊙ (Bᵀ d_c) ], d_c the 8 input rows under the tile, with the Toom-Cook matrices of the
+//    points 0, ±1, ±2, ±½, ∞ (below): 8 multiplies where the direct convolution has 20 (2.5×).
+// Over a panel of tiles the bracket is one GEMM per element ξ of the transformed patch (16 or 8):
+// M_ξ (C_out × tiles) = U_ξ (C_out × C) · V_ξ (C × tiles), run by the same 8×48 register kernel as the implicit
+// GEMM. The transforms are adds, FMAs with constants and permutes (10-20 % of the time): the input patches are
+// read straight from x with masked loads (no padded copy), 16 tiles of a tile row per vector; the output transform
+// adds the bias and writes whole output rows (3×3: the tiles' two columns interleaved back).
 // Panels of 48 tiles (3 groups of 16 consecutive tiles of one tile row; tile rows padded to whole groups, the
 // extra tiles computed and dropped). Blocks of about 24 groups, an even number of blocks, each writing its own
 // output tiles: results depend on the sizes only, bitwise identical for any thread count. Each M_ξ element sums its
-// C products in channel order in one lane, like the direct kernel, over C terms instead of 9·C.
-// Accuracy: the transforms add up to 4 inputs (V) and 9 products (Y) in fp32, the filter transform is computed in
-// double and rounded once; tests/ops_conv/test_conv2d_winograd.cpp measures the error against a double reference.
+// C products in channel order in one lane, like the direct kernel, but over C terms instead of C·taps.
+// Accuracy: the filter transform is computed in double and rounded once; the input and output transforms combine
+// 4-8 values in fp32. tests/ops_conv/test_conv2d_winograd.cpp checks both against a double reference (measured
+// max abs errors are in bench/README.md: below the direct kernel's for 3×3, about 2× it for F(4, 5)).
 #include <cstdint>
+#include <utility>
 
 namespace gatedrccb {
 namespace detail {
 
-// Winograd F(2×2, 3×3) for the convolutions that qualify (winograd_forward_ok); a knob so that tests and bench/
-// can compare it with the direct implicit GEMM.
+// Winograd for the convolutions that qualify (winograd_forward_ok); a knob so that tests and bench/ can compare it
+// with the direct implicit GEMM.
 inline bool& conv_winograd_enabled() {
   static bool on = true;
   return on;
 }
 
-// 3×3, stride 1, dilation 1, one group, and enough channels that the GEMMs dominate the transforms (with C or
-// C_out below 16 the 8×48 panels run mostly on padding and the direct kernel is as fast).
-inline bool winograd_forward_ok(const ConvSpec& s) {
-  const Window2d& g = s.g;
-  return g.kh == 3 && g.kw == 3 && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 && s.groups == 1 &&
-         s.C >= 16 && s.Cout >= 16 && g.Ho >= 1 && g.Wo >= 1;
-}
-
 struct WinogradScratch;
-
-// Tile grid of an output plane: TH × TW tiles, tile rows padded to GR groups of 16.
-struct WinogradGrid {
-  int64_t TH = 0, TW = 0, GR = 0, NG = 0;  // NG = TH·GR groups of 16 tiles
-  int64_t blocks = 0;                      // work blocks per image (an even number where there are >= 2 groups)
-};
-
-inline WinogradGrid winograd_grid(const Window2d& g) {
-  WinogradGrid t;
-  t.TH = (g.Ho + 1) / 2, t.TW = (g.Wo + 1) / 2;
-  t.GR = (t.TW + 15) / 16;
-  t.NG = t.TH * t.GR;
-  t.blocks = (t.NG + 23) / 24;
-  if (t.NG >= 2) t.blocks = (t.blocks + 1) / 2 * 2;
-  t.blocks = std::min(t.blocks, t.NG);
-  return t;
-}
-
-// U_ξ = G g Gᵀ for every (k, c), in double and rounded once, packed for the 8×48 kernel: for each ξ the C_out × C
-// matrix U_ξ in 8-row panels [C][8] (rows past C_out zero); panel q of ξ at up + (ξ·mp + q)·C·8. One block per
-// panel q: its 8 kernels are first regrouped as [C][9 taps][8 rows], then each channel's 8 rows transform as one
-// vector of doubles into a run of 8 floats of each ξ's panel.
-inline void winograd_filter_transform(const float* w, int64_t Cout, int64_t C, float* up) {
-  const int64_t mp = (Cout + kConvMR - 1) / kConvMR;
-  parallel_for(0, mp, 1, [&](int64_t q0, int64_t q1) {
-    float* wq = thread_scratch<WinogradScratch, float>(3, size_t(C * 9 * kConvMR));
-    for (int64_t q = q0; q < q1; ++q) {
-      for (int64_t r = 0; r < kConvMR; ++r) {
-        const int64_t k = q * kConvMR + r;
-        for (int64_t e = 0; e < C * 9; ++e) wq[e * kConvMR + r] = k < Cout ? w[k * C * 9 + e] : 0.f;
-      }
-      const int64_t xs = mp * C * kConvMR;  // from one ξ's panels to the next
-      const __m512d half = _mm512_set1_pd(0.5);
-      for (int64_t c = 0; c < C; ++c) {
-        __m512d g[9];
-        for (int e = 0; e < 9; ++e) g[e] = _mm512_maskz_cvtps_pd(__mmask8(0xFF), _mm256_load_ps(wq + (c * 9 + e) * kConvMR));
-        __m512d gg[4][3];  // G·g
-        for (int j = 0; j < 3; ++j) {
-          const __m512d a = g[j], b = g[3 + j], e = g[6 + j];
-          gg[0][j] = a;
-          gg[1][j] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_add_pd(a, b), e));
-          gg[2][j] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_sub_pd(a, b), e));
-          gg[3][j] = e;
-        }
-        float* dst = up + q * C * kConvMR + c * kConvMR;
-        for (int i = 0; i < 4; ++i) {  // (G·g)·Gᵀ, row i
-          const __m512d a = gg[i][0], b = gg[i][1], e = gg[i][2];
-          const __m512d u1 = _mm512_mul_pd(half, _mm512_add_pd(_mm512_add_pd(a, b), e));
-          const __m512d u2 = _mm512_mul_pd(half, _mm512_add_pd(_mm512_sub_pd(a, b), e));
-          _mm256_store_ps(dst + (i * 4 + 0) * xs, _mm512_maskz_cvtpd_ps(__mmask8(0xFF), a));
-          _mm256_store_ps(dst + (i * 4 + 1) * xs, _mm512_maskz_cvtpd_ps(__mmask8(0xFF), u1));
-          _mm256_store_ps(dst + (i * 4 + 2) * xs, _mm512_maskz_cvtpd_ps(__mmask8(0xFF), u2));
-          _mm256_store_ps(dst + (i * 4 + 3) * xs, _mm512_maskz_cvtpd_ps(__mmask8(0xFF), e));
-        }
-      }
-    }
-  });
-}
 
 // Lanes l of a 16-float load at row offset `off` with 0 <= off + l < W.
 inline __mmask16 winograd_row_mask(int64_t off, int64_t W) {
   return static_cast<__mmask16>(lane_mask(W - off) & ~lane_mask(-off));
 }
 
-// Bᵀ d B of 16 consecutive tiles of channel plane xc (H × W) whose patches start at input row h0 and column c0
-// (may lie in the padding), stored as V_ξ lanes vout + ξ·vstride. m[4]: masks of the loads at c0, c0+16, c0+2,
-// c0+18.
-inline void winograd_input_tile16(const float* xc, int64_t H, int64_t W, int64_t h0, int64_t c0, const __mmask16* m,
-                                  float* vout, int64_t vstride) {
-  const __m512i ie = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-  const __m512i io = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
-  __m512 r[4][4];  // Bᵀ applied along the columns: r[i][j] = (d B)_ij of input row h0 + i
-  for (int i = 0; i < 4; ++i) {
-    const int64_t h = h0 + i;
-    if (h < 0 || h >= H) {
-      r[i][0] = r[i][1] = r[i][2] = r[i][3] = _mm512_setzero_ps();
-      continue;
+// ---- F(2×2, 3×3) ----------------------------------------------------------------------------------------------
+// Tiles of 2×2 outputs; a group is 16 tiles of a tile row (32 output columns), the patches of its tiles start
+// at input column c0 = 32·group - pw and are loaded as 4 vectors per row, at c0, c0+16, c0+2, c0+18.
+struct WinogradF2x2K3x3 {
+  static constexpr int NX = 16, TAPS = 9, TM = 2, COLS = 32, NMASK = 4;
+  static bool applies(const Window2d& g) { return g.kh == 3 && g.kw == 3; }
+  static void masks(int64_t c0, int64_t W, __mmask16* m) {
+    m[0] = winograd_row_mask(c0, W), m[1] = winograd_row_mask(c0 + 16, W);
+    m[2] = winograd_row_mask(c0 + 2, W), m[3] = winograd_row_mask(c0 + 18, W);
+  }
+  // U = G g Gᵀ for 8 kernels at once (lanes), g[i·3 + j] the taps, u[ξ] with ξ = 4·i + j.
+  static void filter(const __m512d* g, __m512d* u) {
+    const __m512d half = _mm512_set1_pd(0.5);
+    __m512d gg[4][3];  // G·g
+    for (int j = 0; j < 3; ++j) {
+      const __m512d a = g[j], b = g[3 + j], e = g[6 + j];
+      gg[0][j] = a;
+      gg[1][j] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_add_pd(a, b), e));
+      gg[2][j] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_sub_pd(a, b), e));
+      gg[3][j] = e;
     }
-    const float* row = xc + h * W + c0;
-    const __m512 a = _mm512_maskz_loadu_ps(m[0], row), b = _mm512_maskz_loadu_ps(m[1], row + 16);
-    const __m512 c = _mm512_maskz_loadu_ps(m[2], row + 2), d = _mm512_maskz_loadu_ps(m[3], row + 18);
-    const __m512 d0 = _mm512_permutex2var_ps(a, ie, b), d1 = _mm512_permutex2var_ps(a, io, b);  // x[2l], x[2l+1]
-    const __m512 d2 = _mm512_permutex2var_ps(c, ie, d), d3 = _mm512_permutex2var_ps(c, io, d);  // x[2l+2], x[2l+3]
-    r[i][0] = _mm512_sub_ps(d0, d2);
-    r[i][1] = _mm512_add_ps(d1, d2);
-    r[i][2] = _mm512_sub_ps(d2, d1);
-    r[i][3] = _mm512_sub_ps(d1, d3);
+    for (int i = 0; i < 4; ++i) {  // (G·g)·Gᵀ, row i
+      const __m512d a = gg[i][0], b = gg[i][1], e = gg[i][2];
+      u[i * 4 + 0] = a;
+      u[i * 4 + 1] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_add_pd(a, b), e));
+      u[i * 4 + 2] = _mm512_mul_pd(half, _mm512_add_pd(_mm512_sub_pd(a, b), e));
+      u[i * 4 + 3] = e;
+    }
   }
-  for (int j = 0; j < 4; ++j) {
-    _mm512_store_ps(vout + (0 * 4 + j) * vstride, _mm512_sub_ps(r[0][j], r[2][j]));
-    _mm512_store_ps(vout + (1 * 4 + j) * vstride, _mm512_add_ps(r[1][j], r[2][j]));
-    _mm512_store_ps(vout + (2 * 4 + j) * vstride, _mm512_sub_ps(r[2][j], r[1][j]));
-    _mm512_store_ps(vout + (3 * 4 + j) * vstride, _mm512_sub_ps(r[1][j], r[3][j]));
+  // Bᵀ d B of the group's 16 tiles of channel plane xc (H × W), patches from input row h0 and column c0 (may lie
+  // in the padding), stored as V_ξ lanes vout + ξ·vstride.
+  static void input(const float* xc, int64_t H, int64_t W, int64_t h0, int64_t c0, const __mmask16* m, float* vout,
+                    int64_t vstride) {
+    const __m512i ie = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    const __m512i io = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    __m512 r[4][4];  // Bᵀ applied along the columns: r[i][j] = (d B)_ij of input row h0 + i
+    for (int i = 0; i < 4; ++i) {
+      const int64_t h = h0 + i;
+      if (h < 0 || h >= H) {
+        r[i][0] = r[i][1] = r[i][2] = r[i][3] = _mm512_setzero_ps();
+        continue;
+      }
+      const float* row = xc + h * W + c0;
+      const __m512 a = _mm512_maskz_loadu_ps(m[0], row), b = _mm512_maskz_loadu_ps(m[1], row + 16);
+      const __m512 c = _mm512_maskz_loadu_ps(m[2], row + 2), d = _mm512_maskz_loadu_ps(m[3], row + 18);
+      const __m512 d0 = _mm512_permutex2var_ps(a, ie, b), d1 = _mm512_permutex2var_ps(a, io, b);  // x[2l], x[2l+1]
+      const __m512 d2 = _mm512_permutex2var_ps(c, ie, d), d3 = _mm512_permutex2var_ps(c, io, d);  // x[2l+2], [2l+3]
+      r[i][0] = _mm512_sub_ps(d0, d2);
+      r[i][1] = _mm512_add_ps(d1, d2);
+      r[i][2] = _mm512_sub_ps(d2, d1);
+      r[i][3] = _mm512_sub_ps(d1, d3);
+    }
+    for (int j = 0; j < 4; ++j) {
+      _mm512_store_ps(vout + (0 * 4 + j) * vstride, _mm512_sub_ps(r[0][j], r[2][j]));
+      _mm512_store_ps(vout + (1 * 4 + j) * vstride, _mm512_add_ps(r[1][j], r[2][j]));
+      _mm512_store_ps(vout + (2 * 4 + j) * vstride, _mm512_sub_ps(r[2][j], r[1][j]));
+      _mm512_store_ps(vout + (3 * 4 + j) * vstride, _mm512_sub_ps(r[1][j], r[3][j]));
+    }
   }
+  // Aᵀ M A (+ bias) of the group's 16 tiles for one output channel, M_ξ lanes at min + ξ·mstride, written into
+  // the output plane yk (Ho × Wo) from output row oh0 and column ow0 (rows and columns past the plane dropped).
+  static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
+                     int64_t ow0) {
+    const __m512i il = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+    const __m512i ih = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+    __m512 s[2][4];  // Aᵀ M
+    for (int j = 0; j < 4; ++j) {
+      const __m512 m0 = _mm512_load_ps(min + (0 * 4 + j) * mstride), m1 = _mm512_load_ps(min + (1 * 4 + j) * mstride);
+      const __m512 m2 = _mm512_load_ps(min + (2 * 4 + j) * mstride), m3 = _mm512_load_ps(min + (3 * 4 + j) * mstride);
+      s[0][j] = _mm512_add_ps(_mm512_add_ps(m0, m1), m2);
+      s[1][j] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
+    }
+    const __m512 bv = _mm512_set1_ps(bias);
+    const __mmask16 mlo = lane_mask(Wo - ow0), mhi = lane_mask(Wo - ow0 - 16);
+    for (int i = 0; i < 2 && oh0 + i < Ho; ++i) {
+      const __m512 y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(s[i][0], s[i][1]), s[i][2]), bv);
+      const __m512 y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(s[i][1], s[i][2]), s[i][3]), bv);
+      float* row = yk + (oh0 + i) * Wo + ow0;
+      _mm512_mask_storeu_ps(row, mlo, _mm512_permutex2var_ps(y0, il, y1));
+      _mm512_mask_storeu_ps(row + 16, mhi, _mm512_permutex2var_ps(y0, ih, y1));
+    }
+  }
+};
+
+// ---- F(4, 5) along the columns, for 5×1 kernels ---------------------------------------------------------------
+// Toom-Cook matrices of the points 0, 1, -1, 2, -2, ½, -½, ∞ (rows of G and Bᵀ per point; checked exact in
+// double by the tests): y_j = Σ_t g_t d_{j+t}, j < 4, t < 5, is Aᵀ [(G g) ⊙ (Bᵀ d)].
+struct WinogradF4K5x1 {
+  static constexpr int NX = 8, TAPS = 5, TM = 4, COLS = 16, NMASK = 1;
+  static constexpr float BT[8][8] = {
+      {-1, 0, 21.f / 4, 0, -21.f / 4, 0, 1, 0},           {0, 1, 1, -17.f / 4, -17.f / 4, 1, 1, 0},
+      {0, -1, 1, 17.f / 4, -17.f / 4, -1, 1, 0},          {0, 0.5f, 0.25f, -2.5f, -1.25f, 2, 1, 0},
+      {0, -0.5f, 0.25f, 2.5f, -1.25f, -2, 1, 0},          {0, 2, 4, -2.5f, -5, 0.5f, 1, 0},
+      {0, -2, 4, 2.5f, -5, -0.5f, 1, 0},                  {0, -1, 0, 21.f / 4, 0, -21.f / 4, 0, 1}};
+  static constexpr float AT[4][8] = {{1, 1, 1, 1, 1, 1, 1, 0},
+                                     {0, 1, -1, 2, -2, 0.5f, -0.5f, 0},
+                                     {0, 1, 1, 4, 4, 0.25f, 0.25f, 0},
+                                     {0, 1, -1, 8, -8, 0.125f, -0.125f, 1}};
+  // G in double: rows ±1/90 … 32/45 are not exact in float.
+  static constexpr double G[8][5] = {{-1, 0, 0, 0, 0},
+                                     {-2. / 9, -2. / 9, -2. / 9, -2. / 9, -2. / 9},
+                                     {-2. / 9, 2. / 9, -2. / 9, 2. / 9, -2. / 9},
+                                     {1. / 90, 1. / 45, 2. / 45, 4. / 45, 8. / 45},
+                                     {1. / 90, -1. / 45, 2. / 45, -4. / 45, 8. / 45},
+                                     {32. / 45, 16. / 45, 8. / 45, 4. / 45, 2. / 45},
+                                     {32. / 45, -16. / 45, 8. / 45, -4. / 45, 2. / 45},
+                                     {0, 0, 0, 0, 1}};
+  static bool applies(const Window2d& g) { return g.kh == 5 && g.kw == 1; }
+  static void masks(int64_t c0, int64_t W, __mmask16* m) { m[0] = winograd_row_mask(c0, W); }
+  static void filter(const __m512d* g, __m512d* u) {
+    for (int x = 0; x < 8; ++x) {
+      __m512d a = _mm512_mul_pd(_mm512_set1_pd(G[x][0]), g[0]);
+      for (int t = 1; t < 5; ++t) a = _mm512_add_pd(a, _mm512_mul_pd(_mm512_set1_pd(G[x][t]), g[t]));
+      u[x] = a;
+    }
+  }
+  // acc + c·v for a constant c (unrolled, so the tests on c fold): zeros skipped, ±1 as add / sub.
+  static __m512 term(__m512 acc, bool& first, float c, __m512 v) {
+    if (c == 0.f) return acc;
+    if (first) {
+      first = false;
+      if (c == 1.f) return v;
+      if (c == -1.f) return _mm512_sub_ps(_mm512_setzero_ps(), v);
+      return _mm512_mul_ps(_mm512_set1_ps(c), v);
+    }
+    if (c == 1.f) return _mm512_add_ps(acc, v);
+    if (c == -1.f) return _mm512_sub_ps(acc, v);
+    return _mm512_fmadd_ps(_mm512_set1_ps(c), v, acc);
+  }
+  static void input(const float* xc, int64_t H, int64_t W, int64_t h0, int64_t c0, const __mmask16* m, float* vout,
+                    int64_t vstride) {
+    __m512 r[8];
+    for (int i = 0; i < 8; ++i) {
+      const int64_t h = h0 + i;
+      r[i] = h < 0 || h >= H ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(m[0], xc + h * W + c0);
+    }
+#pragma GCC unroll 8
+    for (int x = 0; x < 8; ++x) {
+      __m512 a = _mm512_setzero_ps();
+      bool first = true;
+#pragma GCC unroll 8
+      for (int i = 0; i < 8; ++i) a = term(a, first, BT[x][i], r[i]);
+      _mm512_store_ps(vout + x * vstride, a);
+    }
+  }
+  static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
+                     int64_t ow0) {
+    __m512 mv[8];
+    for (int x = 0; x < 8; ++x) mv[x] = _mm512_load_ps(min + x * mstride);
+    const __mmask16 mk = lane_mask(Wo - ow0);
+    const __m512 bv = _mm512_set1_ps(bias);
+#pragma GCC unroll 4
+    for (int j = 0; j < 4; ++j) {
+      __m512 a = _mm512_setzero_ps();
+      bool first = true;
+#pragma GCC unroll 8
+      for (int x = 0; x < 8; ++x) a = term(a, first, AT[j][x], mv[x]);
+      if (oh0 + j < Ho) _mm512_mask_storeu_ps(yk + (oh0 + j) * Wo + ow0, mk, _mm512_add_ps(a, bv));
+    }
+  }
+};
+
+// ---- F(4, 5) along the rows, for 1×5 kernels ------------------------------------------------------------------
+// The matrices of WinogradF4K5x1 on tiles of 4 consecutive outputs of a row; a group is 16 tiles (64 output
+// columns), tile l's inputs x[c0 + 4l + i], i < 8, gathered from 8 loads of the row (at c0 + 16v and c0 + 4 + 16v,
+// v < 4) by permutes; the 4 outputs of each tile interleaved back into whole rows.
+struct WinogradF4K1x5 {
+  using F = WinogradF4K5x1;
+  static constexpr int NX = 8, TAPS = 5, TM = 1, COLS = 64, NMASK = 8;
+  static bool applies(const Window2d& g) { return g.kh == 1 && g.kw == 5; }
+  static void masks(int64_t c0, int64_t W, __mmask16* m) {
+    for (int v = 0; v < 4; ++v) {
+      m[v] = winograd_row_mask(c0 + 16 * v, W);
+      m[4 + v] = winograd_row_mask(c0 + 4 + 16 * v, W);
+    }
+  }
+  static void filter(const __m512d* g, __m512d* u) { F::filter(g, u); }
+  static void input(const float* xc, int64_t H, int64_t W, int64_t h0, int64_t c0, const __mmask16* m, float* vout,
+                    int64_t vstride) {
+    if (h0 < 0 || h0 >= H) {
+      for (int x = 0; x < 8; ++x) _mm512_store_ps(vout + x * vstride, _mm512_setzero_ps());
+      return;
+    }
+    const float* row = xc + h0 * W + c0;
+    __m512 r[8];  // r[i] lane l = x[c0 + 4l + i]
+    for (int half = 0; half < 2; ++half) {
+      const float* src = row + 4 * half;
+      const __mmask16* mh = m + 4 * half;
+      const __m512 a0 = _mm512_maskz_loadu_ps(mh[0], src), a1 = _mm512_maskz_loadu_ps(mh[1], src + 16);
+      const __m512 a2 = _mm512_maskz_loadu_ps(mh[2], src + 32), a3 = _mm512_maskz_loadu_ps(mh[3], src + 48);
+      for (int i = 0; i < 4; ++i) {
+        // (4l + i) mod 32: lanes 0-7 from (a0, a1), lanes 8-15 from (a2, a3).
+        const __m512i idx = _mm512_setr_epi32(i, 4 + i, 8 + i, 12 + i, 16 + i, 20 + i, 24 + i, 28 + i, i, 4 + i, 8 + i,
+                                              12 + i, 16 + i, 20 + i, 24 + i, 28 + i);
+        r[4 * half + i] = _mm512_mask_blend_ps(__mmask16(0xFF00), _mm512_permutex2var_ps(a0, idx, a1),
+                                               _mm512_permutex2var_ps(a2, idx, a3));
+      }
+    }
+#pragma GCC unroll 8
+    for (int x = 0; x < 8; ++x) {
+      __m512 a = _mm512_setzero_ps();
+      bool first = true;
+#pragma GCC unroll 8
+      for (int i = 0; i < 8; ++i) a = F::term(a, first, F::BT[x][i], r[i]);
+      _mm512_store_ps(vout + x * vstride, a);
+    }
+  }
+  static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
+                     int64_t ow0) {
+    (void)Ho;
+    __m512 mv[8], yv[4];
+    for (int x = 0; x < 8; ++x) mv[x] = _mm512_load_ps(min + x * mstride);
+    const __m512 bv = _mm512_set1_ps(bias);
+#pragma GCC unroll 4
+    for (int j = 0; j < 4; ++j) {
+      __m512 a = _mm512_setzero_ps();
+      bool first = true;
+#pragma GCC unroll 8
+      for (int x = 0; x < 8; ++x) a = F::term(a, first, F::AT[j][x], mv[x]);
+      yv[j] = _mm512_add_ps(a, bv);
+    }
+    // Interleave: output column ow0 + 4l + j is yv[j] lane l.
+    const __m512i plo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+    const __m512i phi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+    const __m512 p01[2] = {_mm512_permutex2var_ps(yv[0], plo, yv[1]), _mm512_permutex2var_ps(yv[0], phi, yv[1])};
+    const __m512 p23[2] = {_mm512_permutex2var_ps(yv[2], plo, yv[3]), _mm512_permutex2var_ps(yv[2], phi, yv[3])};
+    const __m512i q0 = _mm512_setr_epi32(0, 1, 16, 17, 2, 3, 18, 19, 4, 5, 20, 21, 6, 7, 22, 23);
+    const __m512i q1 = _mm512_setr_epi32(8, 9, 24, 25, 10, 11, 26, 27, 12, 13, 28, 29, 14, 15, 30, 31);
+    float* out = yk + oh0 * Wo + ow0;
+    for (int h = 0; h < 2; ++h) {
+      _mm512_mask_storeu_ps(out + 32 * h, lane_mask(Wo - ow0 - 32 * h), _mm512_permutex2var_ps(p01[h], q0, p23[h]));
+      _mm512_mask_storeu_ps(out + 32 * h + 16, lane_mask(Wo - ow0 - 32 * h - 16),
+                            _mm512_permutex2var_ps(p01[h], q1, p23[h]));
+    }
+  }
+};
+
+// Stride 1, dilation 1, one group, a kernel one of the schemes handles, and where it pays (measured, 1 thread,
+// against the implicit GEMM): at least 32 channels in and out (with fewer the transforms, 10-20 % of the time at
+// 128 channels, grow past the saving: 3×3 16→16 at 19×45 ran 0.8× the direct kernel's speed, 32→32 0.9×), and at
+// most 25 % of the computed outputs dropped as tile padding (3×3 32→32 at 19×45 computes 1.5× its outputs).
+template <class S>
+inline bool winograd_scheme_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  if (!(S::applies(g) && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 && s.groups == 1 && s.C >= 32 &&
+        s.Cout >= 32 && g.Ho >= 1 && g.Wo >= 1))
+    return false;
+  const int64_t computed = (g.Ho + S::TM - 1) / S::TM * S::TM * ((g.Wo + S::COLS - 1) / S::COLS * S::COLS);
+  return 4 * computed <= 5 * g.Ho * g.Wo;
+}
+inline bool winograd_forward_ok(const ConvSpec& s) {
+  return winograd_scheme_ok<WinogradF2x2K3x3>(s) || winograd_scheme_ok<WinogradF4K5x1>(s) ||
+         winograd_scheme_ok<WinogradF4K1x5>(s);
 }
 
-// Aᵀ M A (+ bias) of 16 consecutive tiles of one output channel, M_ξ lanes at min + ξ·mstride, written into the
-// output plane yk (Ho × Wo) at output row oh0 and column ow0 (rows and columns past the plane dropped).
-inline void winograd_output_tile16(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo,
-                                   int64_t oh0, int64_t ow0) {
-  const __m512i il = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
-  const __m512i ih = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
-  __m512 s[2][4];  // Aᵀ M
-  for (int j = 0; j < 4; ++j) {
-    const __m512 m0 = _mm512_load_ps(min + (0 * 4 + j) * mstride), m1 = _mm512_load_ps(min + (1 * 4 + j) * mstride);
-    const __m512 m2 = _mm512_load_ps(min + (2 * 4 + j) * mstride), m3 = _mm512_load_ps(min + (3 * 4 + j) * mstride);
-    s[0][j] = _mm512_add_ps(_mm512_add_ps(m0, m1), m2);
-    s[1][j] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
-  }
-  const __m512 bv = _mm512_set1_ps(bias);
-  const __mmask16 mlo = lane_mask(Wo - ow0), mhi = lane_mask(Wo - ow0 - 16);
-  for (int i = 0; i < 2 && oh0 + i < Ho; ++i) {
-    const __m512 y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(s[i][0], s[i][1]), s[i][2]), bv);
-    const __m512 y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(s[i][1], s[i][2]), s[i][3]), bv);
-    float* row = yk + (oh0 + i) * Wo + ow0;
-    _mm512_mask_storeu_ps(row, mlo, _mm512_permutex2var_ps(y0, il, y1));
-    _mm512_mask_storeu_ps(row + 16, mhi, _mm512_permutex2var_ps(y0, ih, y1));
-  }
+// The kernels themselves take any stride-1, dilation-1, one-group conv with the scheme's kernel size (tests run
+// them on edge shapes the dispatch would not send them).
+inline bool winograd_kernel_applies(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  const bool kernel = WinogradF2x2K3x3::applies(g) || WinogradF4K5x1::applies(g) || WinogradF4K1x5::applies(g);
+  return kernel && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 && s.groups == 1 && g.Ho >= 1 && g.Wo >= 1;
 }
 
-// y = conv2d(x, w, bias) for winograd_forward_ok(s); w row-major C_out × C × 3 × 3.
-inline void conv_forward_winograd_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
+// Tile grid of an output plane: TH rows of tiles, each of GR groups of 16 tiles (the last one padded).
+struct WinogradGrid {
+  int64_t TH = 0, GR = 0, NG = 0;  // NG = TH·GR groups
+  int64_t blocks = 0;              // work blocks per image (an even number where there are >= 2 groups)
+};
+
+template <class S>
+inline WinogradGrid winograd_grid_for(const Window2d& g) {
+  WinogradGrid t;
+  t.TH = (g.Ho + S::TM - 1) / S::TM;
+  t.GR = (g.Wo + S::COLS - 1) / S::COLS;
+  t.NG = t.TH * t.GR;
+  t.blocks = (t.NG + 23) / 24;
+  if (t.NG >= 2) t.blocks = (t.blocks + 1) / 2 * 2;
+  t.blocks = std::min(t.blocks, t.NG);
+  return t;
+}
+inline WinogradGrid winograd_grid(const Window2d& g) {
+  if (WinogradF2x2K3x3::applies(g)) return winograd_grid_for<WinogradF2x2K3x3>(g);
+  return WinogradF4K5x1::applies(g) ? winograd_grid_for<WinogradF4K5x1>(g) : winograd_grid_for<WinogradF4K1x5>(g);
+}
+
+// U_ξ of every (k, c), in double and rounded once, packed for the 8×48 kernel: for each ξ the C_out × C matrix U_ξ
+// in 8-row panels [C][8] (rows past C_out zero); panel q of ξ at up + (ξ·mp + q)·C·8. One block per panel q: its
+// 8 kernels are first regrouped as [C][taps][8 rows], then each channel's 8 rows transform as one vector of doubles
+// into a run of 8 floats of each ξ's panel.
+template <class S>
+inline void winograd_filter_transform(const float* w, int64_t Cout, int64_t C, float* up) {
+  const int64_t mp = (Cout + kConvMR - 1) / kConvMR;
+  constexpr int T = S::TAPS;
+  parallel_for(0, mp, 1, [&](int64_t q0, int64_t q1) {
+    float* wq = thread_scratch<WinogradScratch, float>(3, size_t(C * T * kConvMR));
+    for (int64_t q = q0; q < q1; ++q) {
+      for (int64_t r = 0; r < kConvMR; ++r) {
+        const int64_t k = q * kConvMR + r;
+        for (int64_t e = 0; e < C * T; ++e) wq[e * kConvMR + r] = k < Cout ? w[k * C * T + e] : 0.f;
+      }
+      const int64_t xs = mp * C * kConvMR;  // from one ξ's panels to the next
+      for (int64_t c = 0; c < C; ++c) {
+        __m512d g[T], u[S::NX];
+        for (int e = 0; e < T; ++e)
+          g[e] = _mm512_maskz_cvtps_pd(__mmask8(0xFF), _mm256_load_ps(wq + (c * T + e) * kConvMR));
+        S::filter(g, u);
+        float* dst = up + q * C * kConvMR + c * kConvMR;
+        for (int x = 0; x < S::NX; ++x) _mm256_store_ps(dst + x * xs, _mm512_maskz_cvtpd_ps(__mmask8(0xFF), u[x]));
+      }
+    }
+  });
+}
+
+// y = conv2d(x, w, bias) for winograd_scheme_ok<S>(s); w row-major C_out × C × kh × kw.
+template <class S>
+inline void conv_forward_winograd_scheme(const ConvSpec& s, const float* x, const float* w, const float* bias,
                                          float* y) {
   const Window2d& g = s.g;
   const int64_t C = s.C, Cout = s.Cout, L = g.L(), HW = g.H * g.W;
   const int64_t mp = (Cout + kConvMR - 1) / kConvMR, MP = mp * kConvMR;
-  const WinogradGrid t = winograd_grid(g);
-  float* up = thread_scratch<WinogradScratch, float>(0, size_t(16 * mp * C * kConvMR));
-  winograd_filter_transform(w, Cout, C, up);
+  const WinogradGrid t = winograd_grid_for<S>(g);
+  constexpr int NX = S::NX;
+  float* up = thread_scratch<WinogradScratch, float>(0, size_t(NX * mp * C * kConvMR));
+  winograd_filter_transform<S>(w, Cout, C, up);
   constexpr int64_t NR = kConvNR, GPP = kConvNR / 16;  // tiles and groups of 16 per panel
   const __mmask16 full[3] = {0xFFFF, 0xFFFF, 0xFFFF};
   parallel_for(0, s.N * t.blocks, 1, [&](int64_t b0, int64_t b1) {
-    float* vbuf = thread_scratch<WinogradScratch, float>(1, size_t(16 * C * NR));
-    float* mbuf = thread_scratch<WinogradScratch, float>(2, size_t(16 * MP * NR));
+    float* vbuf = thread_scratch<WinogradScratch, float>(1, size_t(NX * C * NR));
+    float* mbuf = thread_scratch<WinogradScratch, float>(2, size_t(NX * MP * NR));
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / t.blocks, bi = blk % t.blocks;
       const int64_t g0 = bi * t.NG / t.blocks, g1 = (bi + 1) * t.NG / t.blocks;
@@ -180,33 +378,40 @@ inline void conv_forward_winograd_avx512(const ConvSpec& s, const float* x, cons
       float* yn = y + n * Cout * L;
       for (int64_t p0 = g0; p0 < g1; p0 += GPP) {
         const int64_t ng = std::min(GPP, g1 - p0);
-        int64_t th[GPP], tw0[GPP];
-        __mmask16 lm[GPP][4];
+        int64_t oh0[GPP], ow0[GPP];
+        __mmask16 lm[GPP][S::NMASK];
         for (int64_t q = 0; q < ng; ++q) {
-          th[q] = (p0 + q) / t.GR, tw0[q] = (p0 + q) % t.GR * 16;
-          const int64_t c0 = 2 * tw0[q] - g.pw;
-          lm[q][0] = winograd_row_mask(c0, g.W), lm[q][1] = winograd_row_mask(c0 + 16, g.W);
-          lm[q][2] = winograd_row_mask(c0 + 2, g.W), lm[q][3] = winograd_row_mask(c0 + 18, g.W);
+          oh0[q] = (p0 + q) / t.GR * S::TM, ow0[q] = (p0 + q) % t.GR * S::COLS;
+          S::masks(ow0[q] - g.pw, g.W, lm[q]);
         }
         // V_ξ panels [C][48]; the lanes of missing groups zero (the kernel reads all 48 columns).
         for (int64_t c = 0; c < C; ++c) {
           for (int64_t q = 0; q < ng; ++q)
-            winograd_input_tile16(xn + c * HW, g.H, g.W, 2 * th[q] - g.ph, 2 * tw0[q] - g.pw, lm[q],
-                                  vbuf + c * NR + q * 16, C * NR);
+            S::input(xn + c * HW, g.H, g.W, oh0[q] - g.ph, ow0[q] - g.pw, lm[q], vbuf + c * NR + q * 16, C * NR);
           for (int64_t q = ng; q < GPP; ++q)
-            for (int xi = 0; xi < 16; ++xi) std::fill_n(vbuf + (xi * C + c) * NR + q * 16, 16, 0.f);
+            for (int xi = 0; xi < NX; ++xi) std::fill_n(vbuf + (xi * C + c) * NR + q * 16, 16, 0.f);
         }
-        for (int xi = 0; xi < 16; ++xi)
+        for (int xi = 0; xi < NX; ++xi)
           for (int64_t q = 0; q < mp; ++q)
             conv_kernel_8x48(C, up + (xi * mp + q) * C * kConvMR, vbuf + xi * C * NR,
                              mbuf + (xi * MP + q * kConvMR) * NR, NR, kConvMR, full, false, nullptr);
         for (int64_t k = 0; k < Cout; ++k)
           for (int64_t q = 0; q < ng; ++q)
-            winograd_output_tile16(mbuf + k * NR + q * 16, MP * NR, bias ? bias[k] : 0.f, yn + k * L, g.Ho, g.Wo,
-                                   2 * th[q], 2 * tw0[q]);
+            S::output(mbuf + k * NR + q * 16, MP * NR, bias ? bias[k] : 0.f, yn + k * L, g.Ho, g.Wo, oh0[q], ow0[q]);
       }
     }
   });
+}
+
+// y = conv2d(x, w, bias) for winograd_kernel_applies(s) (dispatched where winograd_forward_ok(s)).
+inline void conv_forward_winograd_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
+                                         float* y) {
+  if (WinogradF2x2K3x3::applies(s.g))
+    conv_forward_winograd_scheme<WinogradF2x2K3x3>(s, x, w, bias, y);
+  else if (WinogradF4K5x1::applies(s.g))
+    conv_forward_winograd_scheme<WinogradF4K5x1>(s, x, w, bias, y);
+  else
+    conv_forward_winograd_scheme<WinogradF4K1x5>(s, x, w, bias, y);
 }
 
 }  // namespace detail
