@@ -384,3 +384,45 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
   gatedrccb::detail::conv_wg_tile_floats() = 0;
   gatedrccb::set_num_threads(saved);
 }
+
+TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-image copy's results, bitwise") {
+  // Small inputs copy only the phase rows each block reads (halo included) into a per-thread buffer; the kernel
+  // reads the same values, so every output must be bitwise the same as through the image's copy. Several blocks
+  // (tile knob), strides, dilation, groups, a batch, rows in the padding, and the definition as the anchor.
+  const std::vector<ConvCase> cs = {
+      {"stem 3x3 s2", {1, 3, 40, 70}, {32, 3, 3, 3}, true, {2, 1, 1, 1}},
+      {"stem 7x7 s2 pad 3", {1, 3, 41, 45}, {10, 3, 7, 7}, true, {2, 3, 1, 1}},
+      {"7x7 s1 2 channels, batch 2", {2, 2, 30, 40}, {9, 2, 7, 7}, false, {1, 3, 1, 1}},
+      {"s(1,2) pad (0,3)", {1, 2, 29, 40}, {3, 2, 7, 7}, false, {{1, 2}, {0, 3}, 1, 1}},
+      {"groups 2 s2 dilation 2", {1, 4, 33, 41}, {6, 2, 3, 3}, true, {2, 2, 2, 2}},
+  };
+  namespace d = gatedrccb::detail;
+  uint64_t seed = 2100;
+  const int64_t saved_tile = d::conv_tile_target();
+  for (const auto& c : cs) {
+    const std::string name = c.name;
+    CAPTURE(name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
+    const auto ref = naive_conv(xd, wd, bd, c.o).to_vector();
+    auto tof = [](const TD& t) {
+      if (!t.defined()) return TF();
+      auto v = t.to_vector();
+      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
+    };
+    for (int64_t tile : {0, 3000}) {  // default tiles, and tiles of a few output rows (several blocks per image)
+      CAPTURE(tile);
+      d::conv_tile_target() = tile;
+      std::vector<float> got[2];
+      for (int local = 0; local < 2; ++local) {
+        d::conv_local_copy_floats() = local ? int64_t(1) << 40 : -1;
+        got[local] = gatedrccb::conv2d(tof(xd), tof(wd), tof(bd), c.o.stride, c.o.padding, c.o.dilation, c.o.groups)
+                         .to_vector();
+      }
+      CHECK(got[0] == got[1]);
+      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[1][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+    }
+  }
+  d::conv_local_copy_floats() = 0;
+  d::conv_tile_target() = saved_tile;
+}

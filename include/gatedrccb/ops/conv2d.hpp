@@ -65,6 +65,22 @@ inline int64_t& conv_tile_target() {
   return v;
 }
 
+// AVX-512 builds: floats of phase copy per block below which each block of the implicit forward copies just the
+// phase rows it reads into a per-thread buffer (0: the default, 65536 = 256 KiB; negative: never); a knob for
+// tests and bench/.
+inline int64_t& conv_local_copy_floats() {
+  static int64_t v = 0;
+  return v;
+}
+
+// AVX-512 builds: floats of the weight gradient's transposed operand per tile (0: the default, 98304 = 384 KiB,
+// which stays in L2 while every item of the tile reads it); a knob for tests (many tiles on small shapes) and
+// bench/ experiments.
+inline int64_t& conv_wg_tile_floats() {
+  static int64_t v = 0;
+  return v;
+}
+
 template <class T>
 ConvSpec conv_spec(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias, Int2 stride,
                    Int2 padding, Int2 dilation, int64_t groups, ConvPath path) {
@@ -110,7 +126,7 @@ inline bool& conv_avx512_enabled() {
 // A per-thread scratch buffer (core/scratch.hpp; slot: independent buffers for uses alive at the same time),
 // grown on demand and kept for reuse (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the
 // shared VM). 64-byte aligned. Slots 0-3 the GEMM paths' panels and copies; 4-6 the implicit kernels' weights and
-// outputs; 9-11 the weight gradient's transposed operand, partial sums and per-thread tile (one slot per buffer).
+// outputs; 7 the implicit forward's per-block local copy; 9-11 the weight gradient's transposed operand, partial sums and per-thread tile (one slot per buffer).
 struct ConvScratch;
 template <class T>
 T* conv_scratch(size_t n, int slot) {
@@ -399,56 +415,43 @@ inline bool implicit_forward_ok(const ConvSpec& s) {
   return (g.W + 2 * g.pw + g.sw - 1) / g.sw >= 16 && g.Wo >= 1 && s.K >= 1;
 }
 
+// Row r of phase (a, b) of the zero-padded input plane src (H × W): Ws floats (zeros in the padding and for rows
+// past the padded plane).
+inline void implicit_phase_row(const Window2d& g, const ImplicitLayout& lay, const float* src, int64_t a, int64_t b,
+                               int64_t r, float* row) {
+  const int64_t h = g.sh * r + a - g.ph;
+  if (h < 0 || h >= g.H) {
+    std::fill_n(row, lay.Ws, 0.f);
+    return;
+  }
+  // Columns col with 0 <= sw·col + b - pw < W: [lo, hi); a branch-free strided copy in between.
+  const int64_t lo = std::min(lay.Ws, std::max<int64_t>(0, (g.pw - b + g.sw - 1) / g.sw));
+  const int64_t hi = std::max(lo, std::min(lay.Ws, (g.W - 1 + g.pw - b) / g.sw + 1));
+  const float* sr = src + h * g.W + b - g.pw;
+  std::fill_n(row, lo, 0.f);
+  if (g.sw == 1)
+    std::memcpy(row + lo, sr + lo, size_t(hi - lo) * sizeof(float));
+  else if (g.sw == 2)
+    for (int64_t col = lo; col < hi; ++col) row[col] = sr[2 * col];
+  else
+    for (int64_t col = lo; col < hi; ++col) row[col] = sr[g.sw * col];
+  std::fill_n(row + hi, lay.Ws - hi, 0.f);
+}
+
 // The phase copy of nplanes input planes (H × W each) into xph (nplanes · CP floats + slack).
 inline void implicit_phase_copy(const Window2d& g, const ImplicitLayout& lay, const float* x, int64_t nplanes,
                                 float* xph) {
-  const int64_t Wp = g.W + 2 * g.pw;
-  const bool unit = g.sh == 1 && g.sw == 1;
-  // Blocks of rows (of the padded plane; strided: of every phase plane) of one input plane: at least 8 blocks, so
-  // that a 3-channel stem input does not copy in 2 + 1 planes' time on 2 cores.
-  const int64_t R = unit ? g.H + 2 * g.ph : lay.Hs;
+  // Blocks of rows (of every phase plane) of one input plane: at least 8 blocks, so that a 3-channel stem input
+  // does not copy in 2 + 1 planes' time on 2 cores.
+  const int64_t R = lay.Hs;
   const int64_t nrb = std::min<int64_t>(R, nplanes >= 8 ? 1 : (8 + nplanes - 1) / nplanes);
   parallel_for(0, nplanes * nrb, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t pl = blk / nrb, r0 = blk % nrb * R / nrb, r1 = (blk % nrb + 1) * R / nrb;
-      const float* src = x + pl * g.H * g.W;
-      if (unit) {
-        float* d = xph + pl * lay.CP;
-        for (int64_t r = r0; r < r1; ++r) {
-          float* row = d + r * Wp;
-          const int64_t h = r - g.ph;
-          if (h < 0 || h >= g.H) {
-            std::fill_n(row, Wp, 0.f);
-            continue;
-          }
-          std::fill_n(row, g.pw, 0.f);
-          std::memcpy(row + g.pw, src + h * g.W, size_t(g.W) * sizeof(float));
-          std::fill_n(row + g.pw + g.W, g.pw, 0.f);
-        }
-        continue;
-      }
       for (int64_t a = 0; a < g.sh; ++a)
         for (int64_t b = 0; b < g.sw; ++b) {
           float* d = xph + pl * lay.CP + (a * g.sw + b) * lay.PPs;
-          for (int64_t r = r0; r < r1; ++r) {
-            const int64_t h = g.sh * r + a - g.ph;
-            float* row = d + r * lay.Ws;
-            if (h < 0 || h >= g.H) {
-              std::fill_n(row, lay.Ws, 0.f);
-              continue;
-            }
-            // Columns col with 0 <= sw·col + b - pw < W: [lo, hi); a branch-free strided copy in between.
-            const int64_t lo = std::min(lay.Ws, std::max<int64_t>(0, (g.pw - b + g.sw - 1) / g.sw));
-            const int64_t hi = std::max(lo, std::min(lay.Ws, (g.W - 1 + g.pw - b) / g.sw + 1));
-            const float* sr = src + h * g.W + b - g.pw;
-            std::fill_n(row, lo, 0.f);
-            if (g.sw == 2) {
-              for (int64_t col = lo; col < hi; ++col) row[col] = sr[2 * col];
-            } else {
-              for (int64_t col = lo; col < hi; ++col) row[col] = sr[g.sw * col];
-            }
-            std::fill_n(row + hi, lay.Ws - hi, 0.f);
-          }
+          for (int64_t r = r0; r < r1; ++r) implicit_phase_row(g, lay, x + pl * g.H * g.W, a, b, r, d + r * lay.Ws);
         }
     }
   });
@@ -468,6 +471,11 @@ inline void implicit_offsets(const Window2d& g, const ImplicitLayout& lay, int64
 
 // y = conv(x, w) + bias (implicit_forward_ok), w row-major Cout × K.
 // prepadded: x's phase copy already built for this layout (its slack at least this kernel's), or null.
+// Small inputs (the stems: 3 channels) take the local copy: each block copies the rows of every phase plane its
+// panels read (a band of the plane, halo included) into a per-thread buffer that stays in L2, where the image's
+// copy (1.6 MiB for the MPViT stem's 3×256×512 input) went out to memory and was read back, at 2 threads the
+// largest part of a forward bound by memory traffic. The kernel reads the same values either way (bitwise
+// identical results).
 inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, const float* w, const float* bias,
                                          float* y, const float* prepadded = nullptr) {
   const Window2d& g = s.g;
@@ -482,17 +490,9 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
     return;
   }
   const int64_t Ws = lay.Ws;
-  const float* xpad = prepadded;
-  if (!xpad) {
-    float* buf = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
-    implicit_phase_copy(g, lay, x, s.N * s.C, buf);
-    xpad = buf;
-  }
   const int64_t mp = (s.Coutg + kConvMR - 1) / kConvMR;
   float* ap = conv_scratch<float>(size_t(G * mp * K * kConvMR), 2);
   for (int64_t grp = 0; grp < G; ++grp) pack_rows8(w + grp * s.Coutg * K, K, s.Coutg, K, ap + grp * mp * K * kConvMR);
-  std::vector<int64_t> off(static_cast<size_t>(K));
-  implicit_offsets(g, lay, s.Cg, off.data());
   // Tiles of whole panels over the padded positions, from the sizes only: about tile_cols() positions each, an
   // even number of them once there are at least two panels, and the panels spread over the tiles within one (so
   // that the 2 cores' halves differ by at most a panel, not by the short last tile: 4 % of 3×3 128→128).
@@ -501,12 +501,53 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   int64_t nt = (Lp + tp0 - 1) / tp0;
   if (np >= 2) nt = (nt + 1) / 2 * 2;
   nt = std::min(nt, np);
+  auto tile_range = [&](int64_t ti, int64_t& q0, int64_t& q1) {
+    q0 = ti * np / nt * kConvNR, q1 = std::min(Lp, (ti + 1) * np / nt * kConvNR);
+  };
+  // Local copy: phase rows [q0 / Ws, q0 / Ws + Rl) per block, Rl covering the reads of the last panel (47 lanes
+  // past its first position, kw - 1 taps along the row, kh - 1 down) in every block.
+  int64_t Rl = 0;
+  for (int64_t ti = 0; ti < nt; ++ti) {
+    int64_t q0, q1;
+    tile_range(ti, q0, q1);
+    const int64_t last = q0 + (q1 - 1 - q0) / kConvNR * kConvNR;
+    Rl = std::max(Rl, (last + kConvNR - 1 + (g.kw - 1) * g.dw / g.sw) / Ws + (g.kh - 1) * g.dh / g.sh + 1 - q0 / Ws);
+  }
+  ImplicitLayout lloc = lay;
+  lloc.Hs = Rl, lloc.PPs = Rl * Ws, lloc.CP = g.sh * g.sw * lloc.PPs;
+  const int64_t lim = conv_local_copy_floats() == 0 ? 65536 : conv_local_copy_floats();
+  const bool local = !prepadded && s.Cg * lloc.CP <= lim;
+  const float* xpad = prepadded;
+  if (!xpad && !local) {
+    float* buf = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
+    implicit_phase_copy(g, lay, x, s.N * s.C, buf);
+    xpad = buf;
+  }
+  std::vector<int64_t> off(static_cast<size_t>(K));
+  implicit_offsets(g, local ? lloc : lay, s.Cg, off.data());
   const int64_t kc = kConvKCi * g.kw;
   parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / (G * nt), grp = (blk / nt) % G, ti = blk % nt;
-      const int64_t q0 = ti * np / nt * kConvNR, q1 = std::min(Lp, (ti + 1) * np / nt * kConvNR);
-      const float* xg = xpad + (n * s.C + grp * s.Cg) * lay.CP;
+      int64_t q0, q1;
+      tile_range(ti, q0, q1);
+      const float* xg;
+      int64_t shift = 0;  // padded position of the buffer's first float
+      if (local) {
+        float* buf = conv_scratch<float>(size_t(s.Cg * lloc.CP + lay.slack), 7);
+        const int64_t r0 = q0 / Ws;
+        for (int64_t c = 0; c < s.Cg; ++c)
+          for (int64_t a = 0; a < g.sh; ++a)
+            for (int64_t b = 0; b < g.sw; ++b) {
+              float* d = buf + c * lloc.CP + (a * g.sw + b) * lloc.PPs;
+              const float* src = x + (n * s.C + grp * s.Cg + c) * g.H * g.W;
+              for (int64_t r = 0; r < Rl; ++r) implicit_phase_row(g, lay, src, a, b, r0 + r, d + r * Ws);
+            }
+        std::fill_n(buf + s.Cg * lloc.CP, lay.slack, 0.f);
+        xg = buf, shift = r0 * Ws;
+      } else {
+        xg = xpad + (n * s.C + grp * s.Cg) * lay.CP;
+      }
       float* out = y + (n * s.Cout + grp * s.Coutg) * L;
       const float* apg = ap + grp * mp * K * kConvMR;
       for (int64_t P0 = q0; P0 < q1; P0 += kConvNR) {
@@ -525,7 +566,7 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
           const int64_t dc = std::min(kc, K - d0);
           const bool last = d0 + dc == K;
           for (int64_t q = 0; q < mp; ++q)
-            conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, xg + P0, off.data() + d0,
+            conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, xg + (P0 - shift), off.data() + d0,
                                       out + q * kConvMR * L, L, std::min(kConvMR, s.Coutg - q * kConvMR), sm, d0 > 0,
                                       bias && last ? bias + grp * s.Coutg + q * kConvMR : nullptr);
         }
@@ -818,12 +859,6 @@ inline void conv_backward_input_avx512(const ConvSpec& s, const float* gy, const
 // Work: (tap chunk, channel block) items, each owning its outputs and summing the tiles in order into gWᵀ (K × Cp);
 // with fewer than 16 items, 16 position parts instead, each running every item into its own gWᵀ, the parts added
 // in order at the end. Everything depends on the sizes only: bitwise identical results for any thread count.
-// Floats of the transposed operand per tile (0: the default, 98304 = 384 KiB, which stays in L2 while every item
-// of the tile reads it); a knob for tests (many tiles on small shapes) and bench/ experiments.
-inline int64_t& conv_wg_tile_floats() {
-  static int64_t v = 0;
-  return v;
-}
 
 // acc[j·ldacc + 16·i + lane] (+)= Σ_{r < rows, ow < Wo} gyt[(r·Wo + ow)·ldo + 16·i + lane] · xp[j][r·xrow + ow]
 // for i < OV, j < NB: gyt at the tile's first position and block's first channel, xp[j] tap j at the tile's first
