@@ -2,7 +2,8 @@
 // F(4, 5) matrices exact in double; the kernels against the definition in double over tile grids with ragged
 // edges (odd output sizes, rows of fewer than one group, masked borders, paddings 0 to 2 and rectangular, one
 // output row or column), channel counts off the 8-row panels, batches; that the op runs them, forward and input
-// gradient, where the dispatch says so (and not elsewhere); the knob; bitwise equal results for 1 and 2 threads.
+// gradient, where the dispatch says so (and not elsewhere); the knob; bitwise equal results for 1 and 2 threads;
+// the same for the F(2×2, 3×3) weight gradient.
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -197,6 +198,75 @@ TEST_CASE("conv2d Winograd: bitwise identical for 1 and 2 threads over several b
     CHECK(res[0][0] == res[1][0]);
     CHECK(res[0][1] == res[1][1]);
   }
+}
+
+TEST_CASE("conv2d Winograd: the weight gradient agrees with the definition, and the op runs it where it applies") {
+  // The kernel directly on ragged grids (odd sizes, paddings 0-2 and rectangular, a batch summed over, channel
+  // counts off the 16-lane vectors, several blocks); then through the op where the dispatch takes it.
+  const std::vector<WinoCase> cs = {
+      {"5x7, one short group", {1, 16, 5, 7}, {16, 16, 3, 3}, false, {1, 1}},
+      {"9x37, batch 2, C_out 21", {2, 33, 9, 37}, {21, 33, 3, 3}, false, {1, 1}},
+      {"pad 0, 19 tiles per row", {1, 34, 12, 40}, {18, 34, 3, 3}, false, {0, 0}},
+      {"pad 2", {1, 20, 6, 33}, {40, 20, 3, 3}, false, {2, 2}},
+      {"pad (1, 0), one output column", {1, 16, 9, 3}, {17, 16, 3, 3}, false, {1, 0}},
+      {"several blocks, C 300", {1, 300, 30, 100}, {16, 300, 3, 3}, false, {1, 1}},
+  };
+  uint64_t seed = 3100;
+  for (const auto& c : cs) {
+    const std::string case_name = c.name;
+    CAPTURE(case_name);
+    const Opt o{1, c.padding, 1, 1};
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    const TD gyd = gradcheck::uniform(naive_conv(xd, wd, TD(), o).shape(), seed++);
+    const auto ref = naive_weight_grad(xd, gyd, c.w, o);
+    TF x = to_float(xd), w = to_float(wd), gy = to_float(gyd);
+    const d::ConvSpec s = d::conv_spec(x, w, TF(), 1, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(d::WinogradF2x2K3x3::applies(s.g));
+    TF gw = TF::empty(w.shape());
+    d::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gw.data());
+    // Each weight sums N·Ho·Wo products: the tolerance grows with the square root of that.
+    const double grow = std::max(1.0, std::sqrt(double(gyd.numel() / c.w[0]) / 256.0));
+    check_close(gw.to_vector(), ref, 1e-5 * grow);
+  }
+  // Through the op: taken with >= 96 channels each way (bitwise the kernel), not with fewer.
+  for (const int64_t ch : {96, 64}) {
+    CAPTURE(ch);
+    const gatedrccb::Shape xs{2, ch, 14, 64}, ws{ch + 8, ch, 3, 3};
+    TD xd = gradcheck::uniform(xs, seed++), wd = gradcheck::uniform(ws, seed++);
+    TF x = to_float(xd), w = to_float(wd).requires_grad_();
+    const d::ConvSpec s = d::conv_spec(x, w, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
+    REQUIRE(d::winograd_weight_ok(s) == (ch == 96));
+    TF y = gatedrccb::conv2d(x, w, TF(), 1, 1);
+    const TD gyd = gradcheck::uniform(y.shape(), seed++);
+    y.backward(to_float(gyd));
+    TF gk = TF::empty(w.shape());
+    TF gy = to_float(gyd);
+    if (ch == 96)
+      d::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gk.data());
+    else
+      d::conv_backward_weight_outer_avx512(s, gy.data(), x.data(), gk.data());
+    CHECK(w.grad().to_vector() == gk.to_vector());
+    const double grow = std::sqrt(double(gyd.numel() / ws[0]) / 256.0);
+    check_close(w.grad().to_vector(), naive_weight_grad(xd, gyd, ws, Opt{1, 1, 1, 1}), 1e-5 * grow);
+  }
+}
+
+TEST_CASE("conv2d Winograd: the weight gradient is bitwise identical for 1 and 2 threads, two images") {
+  const gatedrccb::Shape xs{2, 100, 30, 64}, ws{112, 100, 3, 3};
+  TF x = to_float(gradcheck::uniform(xs, 51)), w0 = to_float(gradcheck::uniform(ws, 52));
+  const d::ConvSpec s = d::conv_spec(x, w0, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
+  REQUIRE(d::winograd_weight_ok(s));
+  const TF gy = to_float(gradcheck::uniform({2, 112, 30, 64}, 53));
+  std::vector<float> res[2];
+  const int before = gatedrccb::get_num_threads();
+  for (int t = 0; t < 2; ++t) {
+    gatedrccb::set_num_threads(t + 1);
+    TF w = w0.detach().requires_grad_();
+    gatedrccb::conv2d(x, w, TF(), 1, 1).backward(gy);
+    res[t] = w.grad().to_vector();
+  }
+  gatedrccb::set_num_threads(before);
+  CHECK(res[0] == res[1]);
 }
 
 #else

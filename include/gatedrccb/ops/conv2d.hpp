@@ -12,12 +12,13 @@
 //  * forward: an implicit GEMM, an 8×48 register kernel reading the im2col rows in place from a zero-padded
 //    (for strides: phase-split) copy of the input (conv_forward_implicit_avx512); output rows shorter than one
 //    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
-//  * 3×3 and 5×1 stride 1 (one group, >= 32 channels in and out, little tile padding): Winograd F(2×2, 3×3) and
-//    F(4, 5) on the same register kernel, 2.25× and 2.5× fewer FMAs (conv2d_winograd.hpp);
+//  * 3×3, 5×1 and 1×5, stride 1 (one group, >= 32 channels in and out, little tile padding): Winograd F(2×2, 3×3)
+//    and F(4, 5) on the same register kernel, 2.25× and 2.5× fewer FMAs (conv2d_winograd.hpp);
 //  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel (so through Winograd
 //    too where that applies); strided: by output phases, or W_gᵀ · gY per channel chunk, then col2im;
 //  * weight gradient: outer products over the output positions, gYᵀ (16 output channels per vector) times the
 //    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
+//    3×3 stride 1 where Winograd applies: F(2×2, 3×3) transposed, on the same kernel (conv2d_winograd_weight.hpp);
 //  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
 // Determinism (ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
 // outputs per block; the weight gradient's blocks own disjoint outputs too, or (few taps over many positions) one
@@ -126,7 +127,8 @@ inline bool& conv_avx512_enabled() {
 // A per-thread scratch buffer (core/scratch.hpp; slot: independent buffers for uses alive at the same time),
 // grown on demand and kept for reuse (fresh pages are expensive here: first touch of 1 MiB costs ~10 ms on the
 // shared VM). 64-byte aligned. Slots 0-3 the GEMM paths' panels and copies; 4-6 the implicit kernels' weights and
-// outputs; 7 the implicit forward's per-block local copy; 9-11 the weight gradient's transposed operand, partial sums and per-thread tile (one slot per buffer).
+// outputs; 7 the implicit forward's per-block local copy; 9-11 the weight gradient's transposed operand, partial
+// sums and per-thread tile (one slot per buffer). The Winograd kernels have their own (WinogradScratch).
 struct ConvScratch;
 template <class T>
 T* conv_scratch(size_t n, int slot) {
@@ -609,7 +611,7 @@ inline void conv_forward_avx512(const ConvSpec& s, const float* x, const float* 
 
 }  // namespace detail
 }  // namespace gatedrccb
-#include "conv2d_winograd.hpp"  // 3×3 and 5×1 stride 1: Winograd on the kernel above
+#include "conv2d_winograd.hpp"  // 3×3, 5×1, 1×5 stride 1: Winograd on the kernel above
 namespace gatedrccb {
 namespace detail {
 
@@ -1070,6 +1072,12 @@ inline void conv_backward_weight_outer_avx512(const ConvSpec& s, const float* gy
     }
   }
 }
+
+}  // namespace detail
+}  // namespace gatedrccb
+#include "conv2d_winograd_weight.hpp"  // 3×3 stride 1: Winograd weight gradient on the outer-product kernel above
+namespace gatedrccb {
+namespace detail {
 #endif
 
 // ---- depthwise (Cg == 1): direct kernels ---------------------------------------------------------------------
@@ -1520,7 +1528,10 @@ bool use_avx512_backward_weight(const ConvSpec& s, const T* gy, const T* x, T* g
 #if GATEDRCCB_CONV_AVX512
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
-    conv_backward_weight_outer_avx512(s, gy, x, gw);
+    if (conv_winograd_enabled() && winograd_weight_ok(s))
+      conv_backward_weight_winograd_avx512(s, gy, x, gw);
+    else
+      conv_backward_weight_outer_avx512(s, gy, x, gw);
     return true;
   }
 #endif
