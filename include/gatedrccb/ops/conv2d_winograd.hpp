@@ -1,15 +1,15 @@
 #pragma once
 // Part of conv2d.hpp (included there after the AVX-512 register kernel, whose helpers it uses; not a header of its
 // own): fp32 stride-1 convolutions by Winograd's minimal filtering (Lavin & Gray, "Fast Algorithms for
-// Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1), two schemes:
+// Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1), three schemes:
 //  * 3×3 by F(2×2, 3×3): every 2×2 block ("tile") of one output plane is
 //      Y = Aᵀ [ Σ_c (G g_kc Gᵀ) ⊙ (Bᵀ d_c B) ] A,
 //    d_c the 4×4 input patch of channel c under the tile (zero outside the image), g_kc the 3×3 kernel from c to
 //    output channel k, Bᵀ = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1], G = [1 0 0; ½ ½ ½; ½ -½ ½; 0 0 1],
 //    Aᵀ = [1 1 1 0; 0 1 -1 -1]: 16 multiplies per (tile, c, k) where the direct convolution has 36 (2.25×);
-//  * 5×1 (the GRU's vertical kernel) by F(4, 5) along the columns: tiles of 4 output rows of one column,
-//    y = Aᵀ [ Σ_c (G g_kc) ⊙ (Bᵀ d_c) ], d_c the 8 input rows under the tile, with the Toom-Cook matrices of the
-//    points 0, ±1, ±2, ±½, ∞ (below): 8 multiplies where the direct convolution has 20 (2.5×).
+//  * 5×1 and 1×5 (the GRU's kernels) by F(4, 5) along the kernel's axis: tiles of 4 outputs of one column (5×1)
+//    or row (1×5), y = Aᵀ [ Σ_c (G g_kc) ⊙ (Bᵀ d_c) ], d_c the 8 inputs under the tile, with the Toom-Cook
+//    matrices of the points 0, ±1, ±2, ±½, ∞ (below): 8 multiplies where the direct convolution has 20 (2.5×).
 // Over a panel of tiles the bracket is one GEMM per element ξ of the transformed patch (16 or 8):
 // M_ξ (C_out × tiles) = U_ξ (C_out × C) · V_ξ (C × tiles), run by the same 8×48 register kernel as the implicit
 // GEMM. The transforms are adds, FMAs with constants and permutes (10-20 % of the time): the input patches are
@@ -21,9 +21,9 @@
 // C products in channel order in one lane, like the direct kernel, but over C terms instead of C·taps.
 // Accuracy: the filter transform is computed in double and rounded once; the input and output transforms combine
 // 4-8 values in fp32. tests/ops_conv/test_conv2d_winograd.cpp checks both against a double reference (measured
-// max abs errors are in bench/README.md: below the direct kernel's for 3×3, about 2× it for F(4, 5)).
+// max abs errors are in bench/README.md: below the direct kernel's for 3×3, 2-6× it for F(4, 5)).
+#include <algorithm>
 #include <cstdint>
-#include <utility>
 
 namespace gatedrccb {
 namespace detail {
