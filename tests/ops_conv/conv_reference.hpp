@@ -1,6 +1,6 @@
 #pragma once
 // The convolution and its weight gradient by their definitions in double, written independently of the library's
-// kernels: the oracle of tests/ops_conv's conv2d tests.
+// kernels: the oracle of tests/ops_conv's conv2d tests; and the float/double conversions they use.
 #include <vector>
 
 #include <gatedrccb/core.hpp>
@@ -8,6 +8,17 @@
 namespace {
 
 using RefTensor = gatedrccb::Tensor<double>;
+
+// The same values in the other precision (an undefined tensor stays undefined).
+inline gatedrccb::Tensor<float> to_float(const RefTensor& t) {
+  if (!t.defined()) return gatedrccb::Tensor<float>();
+  auto v = t.to_vector();
+  return gatedrccb::Tensor<float>::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
+}
+inline RefTensor to_double(const gatedrccb::Tensor<float>& t) {
+  auto v = t.to_vector();
+  return RefTensor::from_vector(t.shape(), std::vector<double>(v.begin(), v.end()));
+}
 
 struct Opt {
   gatedrccb::Int2 stride = 1, padding = 0, dilation = 1;

@@ -272,18 +272,13 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TD ref = naive_conv(xd, wd, bd, c.o);
-    auto tof = [](const TD& t) {
-      if (!t.defined()) return TF();
-      auto v = t.to_vector();
-      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
-    };
     std::vector<std::vector<float>> res[2];
     for (int simd = 0; simd < 2; ++simd) {
       gatedrccb::detail::conv_avx512_enabled() = simd == 1;
-      TF x = tof(xd).requires_grad_(), w = tof(wd).requires_grad_();
-      TF b = c.bias ? tof(bd).requires_grad_() : TF();
+      TF x = to_float(xd).requires_grad_(), w = to_float(wd).requires_grad_();
+      TF b = c.bias ? to_float(bd).requires_grad_() : TF();
       TF y = gatedrccb::conv2d(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
-      y.backward(tof(gradcheck::uniform(y.shape(), 77)));
+      y.backward(to_float(gradcheck::uniform(y.shape(), 77)));
       res[simd] = {y.to_vector(), x.grad().to_vector(), w.grad().to_vector()};
     }
     gatedrccb::detail::conv_avx512_enabled() = true;
@@ -316,11 +311,7 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
       TF y = gatedrccb::conv2d(x, w, {}, 1, 1);
       TF gy = TF::randn(y.shape(), g);
       y.backward(gy);
-      auto tod = [](const TF& t) {
-        auto v = t.to_vector();
-        return TD::from_vector(t.shape(), std::vector<double>(v.begin(), v.end()));
-      };
-      auto ref = naive_weight_grad(tod(x), tod(gy), {4, 5, 3, 3}, {1, 1, 1, 1});
+      auto ref = naive_weight_grad(to_double(x), to_double(gy), {4, 5, 3, 3}, {1, 1, 1, 1});
       auto got = w.grad().to_vector();
       REQUIRE(got.size() == ref.size());
       for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(1e-4));
@@ -361,19 +352,15 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
     const TD yd = naive_conv(xd, wd, TD(), c.o);
     const TD gyd = gradcheck::uniform(yd.shape(), seed++);
     const auto ref = naive_weight_grad(xd, gyd, c.w, c.o);
-    auto tof = [](const TD& t) {
-      auto v = t.to_vector();
-      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
-    };
     for (int64_t tile : {0, 1, 300}) {
       CAPTURE(tile);
       gatedrccb::detail::conv_wg_tile_floats() = tile;
       std::vector<float> got[2];
       for (int nt : {1, 2}) {
         gatedrccb::set_num_threads(nt);
-        TF w = tof(wd).requires_grad_();
-        TF y = gatedrccb::conv2d(tof(xd), w, {}, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
-        y.backward(tof(gyd));
+        TF w = to_float(wd).requires_grad_();
+        TF y = gatedrccb::conv2d(to_float(xd), w, {}, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
+        y.backward(to_float(gyd));
         got[nt - 1] = w.grad().to_vector();
       }
       REQUIRE(got[0].size() == ref.size());
@@ -405,19 +392,15 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     const auto ref = naive_conv(xd, wd, bd, c.o).to_vector();
-    auto tof = [](const TD& t) {
-      if (!t.defined()) return TF();
-      auto v = t.to_vector();
-      return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
-    };
     for (int64_t tile : {0, 3000}) {  // default tiles, and tiles of a few output rows (several blocks per image)
       CAPTURE(tile);
       d::conv_tile_target() = tile;
       std::vector<float> got[2];
       for (int local = 0; local < 2; ++local) {
         d::conv_local_copy_floats() = local ? int64_t(1) << 40 : -1;
-        got[local] = gatedrccb::conv2d(tof(xd), tof(wd), tof(bd), c.o.stride, c.o.padding, c.o.dilation, c.o.groups)
-                         .to_vector();
+        const TF y = gatedrccb::conv2d(to_float(xd), to_float(wd), to_float(bd), c.o.stride, c.o.padding,
+                                       c.o.dilation, c.o.groups);
+        got[local] = y.to_vector();
       }
       CHECK(got[0] == got[1]);
       for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[1][i] == doctest::Approx(ref[i]).epsilon(1e-5));

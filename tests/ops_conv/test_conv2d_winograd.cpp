@@ -26,12 +26,6 @@ namespace {
 
 namespace d = gatedrccb::detail;
 
-TF to_float(const TD& t) {
-  if (!t.defined()) return TF();
-  auto v = t.to_vector();
-  return TF::from_vector(t.shape(), std::vector<float>(v.begin(), v.end()));
-}
-
 struct WinoCase {
   const char* name;
   gatedrccb::Shape x, w;

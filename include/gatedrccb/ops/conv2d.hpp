@@ -659,10 +659,7 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
         float* dst = wt + (grp * s.Cg + c) * t.K + o * taps;
         for (int64_t k = 0; k < taps; ++k) dst[k] = src[taps - 1 - k];
       }
-  if (conv_winograd_enabled() && winograd_forward_ok(t))
-    conv_forward_winograd_avx512(t, gy, wt, nullptr, gx);
-  else
-    conv_forward_implicit_avx512(t, gy, wt, nullptr, gx);
+  conv_forward_dense_avx512(t, gy, wt, nullptr, gx);
 }
 
 // Strided input gradient (dilation 1) by output phases: the pixels h = sh·u + a of gX receive only the kernel rows

@@ -171,6 +171,14 @@ struct WinogradF4K5x1 {
     if (c == -1.f) return _mm512_sub_ps(acc, v);
     return _mm512_fmadd_ps(_mm512_set1_ps(c), v, acc);
   }
+  // Σ_i c[i]·v[i] for one row c of a transform matrix, in order (inlined and unrolled: the constants fold).
+  static __m512 combine(const float (&c)[8], const __m512* v) {
+    __m512 a = _mm512_setzero_ps();
+    bool first = true;
+#pragma GCC unroll 8
+    for (int i = 0; i < 8; ++i) a = term(a, first, c[i], v[i]);
+    return a;
+  }
   static void input(const float* xc, int64_t H, int64_t W, int64_t h0, int64_t c0, const __mmask16* m, float* vout,
                     int64_t vstride) {
     __m512 r[8];
@@ -179,13 +187,7 @@ struct WinogradF4K5x1 {
       r[i] = h < 0 || h >= H ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(m[0], xc + h * W + c0);
     }
 #pragma GCC unroll 8
-    for (int x = 0; x < 8; ++x) {
-      __m512 a = _mm512_setzero_ps();
-      bool first = true;
-#pragma GCC unroll 8
-      for (int i = 0; i < 8; ++i) a = term(a, first, BT[x][i], r[i]);
-      _mm512_store_ps(vout + x * vstride, a);
-    }
+    for (int x = 0; x < 8; ++x) _mm512_store_ps(vout + x * vstride, combine(BT[x], r));
   }
   static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
                      int64_t ow0) {
@@ -194,13 +196,8 @@ struct WinogradF4K5x1 {
     const __mmask16 mk = lane_mask(Wo - ow0);
     const __m512 bv = _mm512_set1_ps(bias);
 #pragma GCC unroll 4
-    for (int j = 0; j < 4; ++j) {
-      __m512 a = _mm512_setzero_ps();
-      bool first = true;
-#pragma GCC unroll 8
-      for (int x = 0; x < 8; ++x) a = term(a, first, AT[j][x], mv[x]);
-      if (oh0 + j < Ho) _mm512_mask_storeu_ps(yk + (oh0 + j) * Wo + ow0, mk, _mm512_add_ps(a, bv));
-    }
+    for (int j = 0; j < 4; ++j)
+      if (oh0 + j < Ho) _mm512_mask_storeu_ps(yk + (oh0 + j) * Wo + ow0, mk, _mm512_add_ps(combine(AT[j], mv), bv));
   }
 };
 
@@ -241,13 +238,7 @@ struct WinogradF4K1x5 {
       }
     }
 #pragma GCC unroll 8
-    for (int x = 0; x < 8; ++x) {
-      __m512 a = _mm512_setzero_ps();
-      bool first = true;
-#pragma GCC unroll 8
-      for (int i = 0; i < 8; ++i) a = F::term(a, first, F::BT[x][i], r[i]);
-      _mm512_store_ps(vout + x * vstride, a);
-    }
+    for (int x = 0; x < 8; ++x) _mm512_store_ps(vout + x * vstride, F::combine(F::BT[x], r));
   }
   static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
                      int64_t ow0) {
@@ -256,13 +247,7 @@ struct WinogradF4K1x5 {
     for (int x = 0; x < 8; ++x) mv[x] = _mm512_load_ps(min + x * mstride);
     const __m512 bv = _mm512_set1_ps(bias);
 #pragma GCC unroll 4
-    for (int j = 0; j < 4; ++j) {
-      __m512 a = _mm512_setzero_ps();
-      bool first = true;
-#pragma GCC unroll 8
-      for (int x = 0; x < 8; ++x) a = F::term(a, first, F::AT[j][x], mv[x]);
-      yv[j] = _mm512_add_ps(a, bv);
-    }
+    for (int j = 0; j < 4; ++j) yv[j] = _mm512_add_ps(F::combine(F::AT[j], mv), bv);
     // Interleave: output column ow0 + 4l + j is yv[j] lane l.
     const __m512i plo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
     const __m512i phi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
