@@ -1,6 +1,6 @@
 #pragma once
-// The convolution and its weight gradient by their definitions in double, written independently of the library's
-// kernels: the oracle of tests/ops_conv's conv2d tests; and the float/double conversions they use.
+// The convolution and its input and weight gradients by their definitions in double, written independently of the
+// library's kernels: the oracle of tests/ops_conv's conv2d tests; and the float/double conversions they use.
 #include <vector>
 
 #include <gatedrccb/core.hpp>
@@ -79,6 +79,31 @@ inline std::vector<double> naive_weight_grad(const RefTensor& x, const RefTensor
                     xv[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)];
               }
   return gw;
+}
+
+// The input gradient by its definition, gX[n][c][ih][iw] = Σ gY[n][oc][oh][ow] · w[oc][c][i][j] over the (oh, ow, i, j)
+// with ih = oh·sh - ph + i·dh, iw likewise, for every option.
+inline std::vector<double> naive_input_grad(const RefTensor& gy, const RefTensor& w, const gatedrccb::Shape& xs,
+                                            const Opt& o) {
+  const int64_t N = xs[0], C = xs[1], H = xs[2], W = xs[3];
+  const int64_t Co = w.size(0), Cg = w.size(1), kh = w.size(2), kw = w.size(3), Ho = gy.size(2), Wo = gy.size(3);
+  const int64_t Cog = Co / o.groups;
+  auto gv = gy.to_vector(), wv = w.to_vector();
+  std::vector<double> gx(size_t(N * C * H * W), 0.0);
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t oc = 0; oc < Co; ++oc)
+      for (int64_t c = 0; c < Cg; ++c)
+        for (int64_t i = 0; i < kh; ++i)
+          for (int64_t j = 0; j < kw; ++j)
+            for (int64_t oh = 0; oh < Ho; ++oh)
+              for (int64_t ow = 0; ow < Wo; ++ow) {
+                const int64_t ih = oh * o.stride.h - o.padding.h + i * o.dilation.h;
+                const int64_t iw = ow * o.stride.w - o.padding.w + j * o.dilation.w;
+                if (ih < 0 || ih >= H || iw < 0 || iw >= W) continue;
+                gx[size_t(((n * C + oc / Cog * Cg + c) * H + ih) * W + iw)] +=
+                    gv[size_t(((n * Co + oc) * Ho + oh) * Wo + ow)] * wv[size_t(((oc * Cg + c) * kh + i) * kw + j)];
+              }
+  return gx;
 }
 
 }  // namespace

@@ -13,9 +13,11 @@
 //    (for strides: phase-split) copy of the input (conv_forward_implicit_avx512); output rows shorter than one
 //    vector after padding fall back to panels of im2col written right before their GEMM (conv_forward_avx512);
 //  * 3×3, 5×1 and 1×5, stride 1 (one group, >= 32 channels in and out, little tile padding): Winograd F(2×2, 3×3)
-//    and F(4, 5) on the same register kernel, 2.25× and 2.5× fewer FMAs (conv2d_winograd.hpp);
+//    and F(4, 5) on the same register kernel, 2.25× and 2.5× fewer FMAs (conv2d_winograd.hpp); 3×3 stride 2
+//    by F(2, 2) on the polyphase split, 1.44× fewer (conv2d_winograd_s2.hpp);
 //  * input gradient: stride 1 as the forward of gY with the flipped, channel-swapped kernel (so through Winograd
-//    too where that applies); strided: by output phases, or W_gᵀ · gY per channel chunk, then col2im;
+//    too where that applies); 3×3 stride 2 by the polyphase F(2, 2) on gY; other strides by output phases, or
+//    W_gᵀ · gY per channel chunk, then col2im;
 //  * weight gradient: outer products over the output positions, gYᵀ (16 output channels per vector) times the
 //    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
 //    3×3 stride 1 where Winograd applies: F(2×2, 3×3) transposed, on the same kernel (conv2d_winograd_weight.hpp);
@@ -1512,6 +1514,8 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
     const bool as_forward = !s.pointwise && s.Cg >= 32;
     if (as_forward && implicit_backward_input_ok(s))
       conv_backward_input_implicit_avx512(s, gy, w, gx);
+    else if (as_forward && conv_winograd_enabled() && winograd_backward_input_ok(s))
+      conv_backward_input_winograd_avx512(s, gy, w, gx);
     else if (!(as_forward && phased_backward_input_ok(s) && conv_backward_input_phased_avx512(s, gy, w, gx)))
       conv_backward_input_avx512(s, gy, w, gx);
     return true;

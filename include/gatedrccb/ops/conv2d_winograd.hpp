@@ -1,7 +1,8 @@
 #pragma once
 // Part of conv2d.hpp (included there after the AVX-512 register kernel, whose helpers it uses; not a header of its
 // own): fp32 stride-1 convolutions by Winograd's minimal filtering (Lavin & Gray, "Fast Algorithms for
-// Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1), three schemes:
+// Convolutional Neural Networks", CVPR 2016, eq. 8 and §4.1), three schemes (and, in conv2d_winograd_s2.hpp, 3×3
+// stride 2 by the polyphase split, on the same driver):
 //  * 3×3 by F(2×2, 3×3): every 2×2 block ("tile") of one output plane is
 //      Y = Aᵀ [ Σ_c (G g_kc Gᵀ) ⊙ (Bᵀ d_c B) ] A,
 //    d_c the 4×4 input patch of channel c under the tile (zero outside the image), g_kc the 3×3 kernel from c to
@@ -16,8 +17,9 @@
 // read straight from x with masked loads (no padded copy), 16 tiles of a tile row per vector; the output transform
 // adds the bias and writes whole output rows (3×3: the tiles' two columns interleaved back).
 // Panels of 48 tiles (3 groups of 16 consecutive tiles of one tile row; tile rows padded to whole groups, the
-// extra tiles computed and dropped). Blocks of about 24 groups, an even number of blocks, each writing its own
-// output tiles: results depend on the sizes only, bitwise identical for any thread count. Each M_ξ element sums its
+// extra tiles computed and dropped). Blocks of whole panels (about 8; only the plane's last panel may be short), an
+// even number of blocks, each writing its own output tiles: results depend on the sizes only (and not even on the
+// blocks: each output is one lane of one panel), bitwise identical for any thread count. Each M_ξ element sums its
 // C products in channel order in one lane, like the direct kernel, but over C terms instead of C·taps.
 // Accuracy: the filter transform is computed in double and rounded once; the input and output transforms combine
 // 4-8 values in fp32. tests/ops_conv/test_conv2d_winograd.cpp checks both against a double reference (measured
@@ -37,9 +39,50 @@ inline bool& conv_winograd_enabled() {
 
 struct WinogradScratch;
 
+// Output-channel panels (of 8) per pass of GEMMs and output transforms: the M_ξ of 16 channels (25 ξ: 77 KiB) stay
+// in L2 between the two instead of all C_out's (64→96 stride 2 forward 2-3 % faster than with all 12 panels; no
+// difference measured on 3×3 128→128 stride 1).
+constexpr int64_t kWinogradOutPanels = 2;
+
 // Lanes l of a 16-float load at row offset `off` with 0 <= off + l < W.
 inline __mmask16 winograd_row_mask(int64_t off, int64_t W) {
   return static_cast<__mmask16>(lane_mask(W - off) & ~lane_mask(-off));
+}
+
+// Software prefetches of the line at p + off floats (the same place in the next channel's plane, which the driver
+// visits next): short row segments of C planes in turn are no stream the hardware prefetchers follow, and
+// without them the transforms stalled on L3 (A/B against the implicit GEMM, 2 threads, forward / input gradient:
+// 3×3 64→64 at 1/2 1.32 → 1.65, 128→128 at 1/4 1.60 → 1.81, stride-2 64→96 at 1/2 1.27 → 1.43 / 1.07 → 1.55). The address is formed as an integer (off may lead past the tensor, where a
+// prefetch is harmless but pointer arithmetic is not).
+inline void winograd_prefetch(const float* p, int64_t off) {
+  _mm_prefetch(reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) + uintptr_t(off) * sizeof(float)),
+               _MM_HINT_T0);
+}
+inline void winograd_prefetch_write(const float* p, int64_t off) {
+  _mm_prefetch(reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) + uintptr_t(off) * sizeof(float)),
+               _MM_HINT_ET0);
+}
+
+// Output columns 2l and 2l + 1 (l < 16) from y0 and y1 lane l: 32 columns from `row`, the first n of them stored.
+inline void winograd_store2(__m512 y0, __m512 y1, float* row, int64_t n) {
+  const __m512i il = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+  const __m512i ih = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+  _mm512_mask_storeu_ps(row, lane_mask(n), _mm512_permutex2var_ps(y0, il, y1));
+  _mm512_mask_storeu_ps(row + 16, lane_mask(n - 16), _mm512_permutex2var_ps(y0, ih, y1));
+}
+
+// Output columns 4l + j (l < 16, j < 4) from y[j] lane l: 64 columns from `row`, the first n of them stored.
+inline void winograd_store4(const __m512 (&y)[4], float* row, int64_t n) {
+  const __m512i plo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
+  const __m512i phi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
+  const __m512 p01[2] = {_mm512_permutex2var_ps(y[0], plo, y[1]), _mm512_permutex2var_ps(y[0], phi, y[1])};
+  const __m512 p23[2] = {_mm512_permutex2var_ps(y[2], plo, y[3]), _mm512_permutex2var_ps(y[2], phi, y[3])};
+  const __m512i q0 = _mm512_setr_epi32(0, 1, 16, 17, 2, 3, 18, 19, 4, 5, 20, 21, 6, 7, 22, 23);
+  const __m512i q1 = _mm512_setr_epi32(8, 9, 24, 25, 10, 11, 26, 27, 12, 13, 28, 29, 14, 15, 30, 31);
+  for (int h = 0; h < 2; ++h) {
+    _mm512_mask_storeu_ps(row + 32 * h, lane_mask(n - 32 * h), _mm512_permutex2var_ps(p01[h], q0, p23[h]));
+    _mm512_mask_storeu_ps(row + 32 * h + 16, lane_mask(n - 32 * h - 16), _mm512_permutex2var_ps(p01[h], q1, p23[h]));
+  }
 }
 
 // ---- F(2×2, 3×3) ----------------------------------------------------------------------------------------------
@@ -47,7 +90,8 @@ inline __mmask16 winograd_row_mask(int64_t off, int64_t W) {
 // at input column c0 = 32·group - pw and are loaded as 4 vectors per row, at c0, c0+16, c0+2, c0+18.
 struct WinogradF2x2K3x3 {
   static constexpr int NX = 16, TAPS = 9, TM = 2, COLS = 32, NMASK = 4;
-  static bool applies(const Window2d& g) { return g.kh == 3 && g.kw == 3; }
+  static bool applies(const Window2d& g) { return g.kh == 3 && g.kw == 3 && g.sh == 1 && g.sw == 1; }
+  static int64_t origin(int64_t o, int64_t p) { return o - p; }  // the patch of output o starts at input o - p
   static void masks(int64_t c0, int64_t W, __mmask16* m) {
     m[0] = winograd_row_mask(c0, W), m[1] = winograd_row_mask(c0 + 16, W);
     m[2] = winograd_row_mask(c0 + 2, W), m[3] = winograd_row_mask(c0 + 18, W);
@@ -85,6 +129,7 @@ struct WinogradF2x2K3x3 {
         continue;
       }
       const float* row = xc + h * W + c0;
+      for (int v = 0; v < 3; ++v) winograd_prefetch(row + 16 * v, H * W);  // this row of the next channel
       const __m512 a = _mm512_maskz_loadu_ps(m[0], row), b = _mm512_maskz_loadu_ps(m[1], row + 16);
       const __m512 c = _mm512_maskz_loadu_ps(m[2], row + 2), d = _mm512_maskz_loadu_ps(m[3], row + 18);
       const __m512 d0 = _mm512_permutex2var_ps(a, ie, b), d1 = _mm512_permutex2var_ps(a, io, b);  // x[2l], x[2l+1]
@@ -105,8 +150,6 @@ struct WinogradF2x2K3x3 {
   // the output plane yk (Ho × Wo) from output row oh0 and column ow0 (rows and columns past the plane dropped).
   static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
                      int64_t ow0) {
-    const __m512i il = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
-    const __m512i ih = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
     __m512 s[2][4];  // Aᵀ M
     for (int j = 0; j < 4; ++j) {
       const __m512 m0 = _mm512_load_ps(min + (0 * 4 + j) * mstride), m1 = _mm512_load_ps(min + (1 * 4 + j) * mstride);
@@ -115,13 +158,11 @@ struct WinogradF2x2K3x3 {
       s[1][j] = _mm512_sub_ps(_mm512_sub_ps(m1, m2), m3);
     }
     const __m512 bv = _mm512_set1_ps(bias);
-    const __mmask16 mlo = lane_mask(Wo - ow0), mhi = lane_mask(Wo - ow0 - 16);
     for (int i = 0; i < 2 && oh0 + i < Ho; ++i) {
       const __m512 y0 = _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(s[i][0], s[i][1]), s[i][2]), bv);
       const __m512 y1 = _mm512_add_ps(_mm512_sub_ps(_mm512_sub_ps(s[i][1], s[i][2]), s[i][3]), bv);
-      float* row = yk + (oh0 + i) * Wo + ow0;
-      _mm512_mask_storeu_ps(row, mlo, _mm512_permutex2var_ps(y0, il, y1));
-      _mm512_mask_storeu_ps(row + 16, mhi, _mm512_permutex2var_ps(y0, ih, y1));
+      for (int v = 0; v < 2; ++v) winograd_prefetch_write(yk + (oh0 + i) * Wo + ow0 + 16 * v, Ho * Wo);
+      winograd_store2(y0, y1, yk + (oh0 + i) * Wo + ow0, Wo - ow0);
     }
   }
 };
@@ -149,7 +190,8 @@ struct WinogradF4K5x1 {
                                      {32. / 45, 16. / 45, 8. / 45, 4. / 45, 2. / 45},
                                      {32. / 45, -16. / 45, 8. / 45, -4. / 45, 2. / 45},
                                      {0, 0, 0, 0, 1}};
-  static bool applies(const Window2d& g) { return g.kh == 5 && g.kw == 1; }
+  static bool applies(const Window2d& g) { return g.kh == 5 && g.kw == 1 && g.sh == 1 && g.sw == 1; }
+  static int64_t origin(int64_t o, int64_t p) { return o - p; }  // the patch of output o starts at input o - p
   static void masks(int64_t c0, int64_t W, __mmask16* m) { m[0] = winograd_row_mask(c0, W); }
   static void filter(const __m512d* g, __m512d* u) {
     for (int x = 0; x < 8; ++x) {
@@ -184,7 +226,12 @@ struct WinogradF4K5x1 {
     __m512 r[8];
     for (int i = 0; i < 8; ++i) {
       const int64_t h = h0 + i;
-      r[i] = h < 0 || h >= H ? _mm512_setzero_ps() : _mm512_maskz_loadu_ps(m[0], xc + h * W + c0);
+      if (h < 0 || h >= H) {
+        r[i] = _mm512_setzero_ps();
+        continue;
+      }
+      winograd_prefetch(xc + h * W + c0, H * W);
+      r[i] = _mm512_maskz_loadu_ps(m[0], xc + h * W + c0);
     }
 #pragma GCC unroll 8
     for (int x = 0; x < 8; ++x) _mm512_store_ps(vout + x * vstride, combine(BT[x], r));
@@ -197,7 +244,10 @@ struct WinogradF4K5x1 {
     const __m512 bv = _mm512_set1_ps(bias);
 #pragma GCC unroll 4
     for (int j = 0; j < 4; ++j)
-      if (oh0 + j < Ho) _mm512_mask_storeu_ps(yk + (oh0 + j) * Wo + ow0, mk, _mm512_add_ps(combine(AT[j], mv), bv));
+      if (oh0 + j < Ho) {
+        winograd_prefetch_write(yk + (oh0 + j) * Wo + ow0, Ho * Wo);
+        _mm512_mask_storeu_ps(yk + (oh0 + j) * Wo + ow0, mk, _mm512_add_ps(combine(AT[j], mv), bv));
+      }
   }
 };
 
@@ -208,7 +258,8 @@ struct WinogradF4K5x1 {
 struct WinogradF4K1x5 {
   using F = WinogradF4K5x1;
   static constexpr int NX = 8, TAPS = 5, TM = 1, COLS = 64, NMASK = 8;
-  static bool applies(const Window2d& g) { return g.kh == 1 && g.kw == 5; }
+  static bool applies(const Window2d& g) { return g.kh == 1 && g.kw == 5 && g.sh == 1 && g.sw == 1; }
+  static int64_t origin(int64_t o, int64_t p) { return o - p; }  // the patch of output o starts at input o - p
   static void masks(int64_t c0, int64_t W, __mmask16* m) {
     for (int v = 0; v < 4; ++v) {
       m[v] = winograd_row_mask(c0 + 16 * v, W);
@@ -223,6 +274,7 @@ struct WinogradF4K1x5 {
       return;
     }
     const float* row = xc + h0 * W + c0;
+    for (int v = 0; v < 5; ++v) winograd_prefetch(row + 16 * v, H * W);  // this row of the next channel
     __m512 r[8];  // r[i] lane l = x[c0 + 4l + i]
     for (int half = 0; half < 2; ++half) {
       const float* src = row + 4 * half;
@@ -242,58 +294,59 @@ struct WinogradF4K1x5 {
   }
   static void output(const float* min, int64_t mstride, float bias, float* yk, int64_t Ho, int64_t Wo, int64_t oh0,
                      int64_t ow0) {
-    (void)Ho;
     __m512 mv[8], yv[4];
     for (int x = 0; x < 8; ++x) mv[x] = _mm512_load_ps(min + x * mstride);
     const __m512 bv = _mm512_set1_ps(bias);
 #pragma GCC unroll 4
     for (int j = 0; j < 4; ++j) yv[j] = _mm512_add_ps(F::combine(F::AT[j], mv), bv);
-    // Interleave: output column ow0 + 4l + j is yv[j] lane l.
-    const __m512i plo = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23);
-    const __m512i phi = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31);
-    const __m512 p01[2] = {_mm512_permutex2var_ps(yv[0], plo, yv[1]), _mm512_permutex2var_ps(yv[0], phi, yv[1])};
-    const __m512 p23[2] = {_mm512_permutex2var_ps(yv[2], plo, yv[3]), _mm512_permutex2var_ps(yv[2], phi, yv[3])};
-    const __m512i q0 = _mm512_setr_epi32(0, 1, 16, 17, 2, 3, 18, 19, 4, 5, 20, 21, 6, 7, 22, 23);
-    const __m512i q1 = _mm512_setr_epi32(8, 9, 24, 25, 10, 11, 26, 27, 12, 13, 28, 29, 14, 15, 30, 31);
-    float* out = yk + oh0 * Wo + ow0;
-    for (int h = 0; h < 2; ++h) {
-      _mm512_mask_storeu_ps(out + 32 * h, lane_mask(Wo - ow0 - 32 * h), _mm512_permutex2var_ps(p01[h], q0, p23[h]));
-      _mm512_mask_storeu_ps(out + 32 * h + 16, lane_mask(Wo - ow0 - 32 * h - 16),
-                            _mm512_permutex2var_ps(p01[h], q1, p23[h]));
-    }
+    for (int v = 0; v < 4; ++v) winograd_prefetch_write(yk + oh0 * Wo + ow0 + 16 * v, Ho * Wo);
+    winograd_store4(yv, yk + oh0 * Wo + ow0, Wo - ow0);  // output column ow0 + 4l + j is yv[j] lane l
   }
 };
 
-// Stride 1, dilation 1, one group, a kernel one of the schemes handles, and where it pays (measured, 1 thread,
+}  // namespace detail
+}  // namespace gatedrccb
+#include "conv2d_winograd_s2.hpp"  // 3×3 stride 2: the polyphase split, forward and input gradient
+namespace gatedrccb {
+namespace detail {
+
+// A kernel size and stride one of the schemes handles, dilation 1, one group, and where it pays (measured, 1 thread,
 // against the implicit GEMM): at least 32 channels in and out (with fewer the transforms, 10-20 % of the time at
 // 128 channels, grow past the saving: 3×3 16→16 at 19×45 ran 0.8× the direct kernel's speed, 32→32 0.9×), and at
 // most 25 % of the computed outputs dropped as tile padding (3×3 32→32 at 19×45 computes 1.5× its outputs).
 template <class S>
 inline bool winograd_scheme_ok(const ConvSpec& s) {
   const Window2d& g = s.g;
-  if (!(S::applies(g) && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 && s.groups == 1 && s.C >= 32 &&
+  if (!(S::applies(g) && g.dh == 1 && g.dw == 1 && s.groups == 1 && s.C >= 32 &&
         s.Cout >= 32 && g.Ho >= 1 && g.Wo >= 1))
     return false;
   const int64_t computed = (g.Ho + S::TM - 1) / S::TM * S::TM * ((g.Wo + S::COLS - 1) / S::COLS * S::COLS);
   return 4 * computed <= 5 * g.Ho * g.Wo;
 }
+// Stride 2 also needs >= 1024 outputs per plane: at 16×32 (8 groups, one or two panels per thread) it measured
+// 0.77-0.97× the implicit GEMM at 2 threads (32→32 to 128→128), at 32×64 1.18-1.42×.
 inline bool winograd_forward_ok(const ConvSpec& s) {
   return winograd_scheme_ok<WinogradF2x2K3x3>(s) || winograd_scheme_ok<WinogradF4K5x1>(s) ||
-         winograd_scheme_ok<WinogradF4K1x5>(s);
+         winograd_scheme_ok<WinogradF4K1x5>(s) || (winograd_scheme_ok<WinogradS2K3x3>(s) && s.g.L() >= 1024);
 }
 
-// The kernels themselves take any stride-1, dilation-1, one-group conv with the scheme's kernel size (tests run
+// The kernels themselves take any dilation-1, one-group conv with a scheme's kernel size and stride (tests run
 // them on edge shapes the dispatch would not send them).
 inline bool winograd_kernel_applies(const ConvSpec& s) {
   const Window2d& g = s.g;
-  const bool kernel = WinogradF2x2K3x3::applies(g) || WinogradF4K5x1::applies(g) || WinogradF4K1x5::applies(g);
-  return kernel && g.sh == 1 && g.sw == 1 && g.dh == 1 && g.dw == 1 && s.groups == 1 && g.Ho >= 1 && g.Wo >= 1;
+  const bool kernel = WinogradF2x2K3x3::applies(g) || WinogradF4K5x1::applies(g) || WinogradF4K1x5::applies(g) ||
+                      WinogradS2K3x3::applies(g);
+  return kernel && g.dh == 1 && g.dw == 1 && s.groups == 1 && g.Ho >= 1 && g.Wo >= 1;
 }
 
 // Tile grid of an output plane: TH rows of tiles, each of GR groups of 16 tiles (the last one padded).
 struct WinogradGrid {
   int64_t TH = 0, GR = 0, NG = 0;  // NG = TH·GR groups
-  int64_t blocks = 0;              // work blocks per image (an even number where there are >= 2 groups)
+  int64_t NP = 0;                  // panels of 3 groups (the last one short where 3 does not divide NG)
+  int64_t blocks = 0;              // work blocks per image of whole panels (an even number where NP >= 2)
+  // Groups [g0, g1) of block bi.
+  int64_t g0(int64_t bi) const { return std::min(NG, bi * NP / blocks * 3); }
+  int64_t g1(int64_t bi) const { return std::min(NG, (bi + 1) * NP / blocks * 3); }
 };
 
 template <class S>
@@ -302,13 +355,15 @@ inline WinogradGrid winograd_grid_for(const Window2d& g) {
   t.TH = (g.Ho + S::TM - 1) / S::TM;
   t.GR = (g.Wo + S::COLS - 1) / S::COLS;
   t.NG = t.TH * t.GR;
-  t.blocks = (t.NG + 23) / 24;
-  if (t.NG >= 2) t.blocks = (t.blocks + 1) / 2 * 2;
-  t.blocks = std::min(t.blocks, t.NG);
+  t.NP = (t.NG + 2) / 3;
+  t.blocks = (t.NP + 7) / 8;
+  if (t.NP >= 2) t.blocks = (t.blocks + 1) / 2 * 2;
+  t.blocks = std::min(t.blocks, t.NP);
   return t;
 }
 inline WinogradGrid winograd_grid(const Window2d& g) {
   if (WinogradF2x2K3x3::applies(g)) return winograd_grid_for<WinogradF2x2K3x3>(g);
+  if (WinogradS2K3x3::applies(g)) return winograd_grid_for<WinogradS2K3x3>(g);
   return WinogradF4K5x1::applies(g) ? winograd_grid_for<WinogradF4K5x1>(g) : winograd_grid_for<WinogradF4K1x5>(g);
 }
 
@@ -340,25 +395,28 @@ inline void winograd_filter_transform(const float* w, int64_t Cout, int64_t C, f
   });
 }
 
-// y = conv2d(x, w, bias) for winograd_scheme_ok<S>(s); w row-major C_out × C × kh × kw.
+// y = conv2d(x, w, bias) for winograd_scheme_ok<S>(s); w row-major C_out × C × kh × kw. sc: the scheme's state
+// (the stride-2 input gradient's phases; the others have none).
 template <class S>
 inline void conv_forward_winograd_scheme(const ConvSpec& s, const float* x, const float* w, const float* bias,
-                                         float* y) {
+                                         float* y, const S& sc = S()) {
   const Window2d& g = s.g;
   const int64_t C = s.C, Cout = s.Cout, L = g.L(), HW = g.H * g.W;
-  const int64_t mp = (Cout + kConvMR - 1) / kConvMR, MP = mp * kConvMR;
+  const int64_t mp = (Cout + kConvMR - 1) / kConvMR;
   const WinogradGrid t = winograd_grid_for<S>(g);
   constexpr int NX = S::NX;
   float* up = thread_scratch<WinogradScratch, float>(0, size_t(NX * mp * C * kConvMR));
   winograd_filter_transform<S>(w, Cout, C, up);
   constexpr int64_t NR = kConvNR, GPP = kConvNR / 16;  // tiles and groups of 16 per panel
+  static_assert(GPP == 3, "WinogradGrid splits blocks at panels of 3 groups");
   const __mmask16 full[3] = {0xFFFF, 0xFFFF, 0xFFFF};
+  const int64_t qc = std::min<int64_t>(mp, kWinogradOutPanels);
   parallel_for(0, s.N * t.blocks, 1, [&](int64_t b0, int64_t b1) {
     float* vbuf = thread_scratch<WinogradScratch, float>(1, size_t(NX * C * NR));
-    float* mbuf = thread_scratch<WinogradScratch, float>(2, size_t(NX * MP * NR));
+    float* mbuf = thread_scratch<WinogradScratch, float>(2, size_t(NX * qc * kConvMR * NR));
     for (int64_t blk = b0; blk < b1; ++blk) {
       const int64_t n = blk / t.blocks, bi = blk % t.blocks;
-      const int64_t g0 = bi * t.NG / t.blocks, g1 = (bi + 1) * t.NG / t.blocks;
+      const int64_t g0 = t.g0(bi), g1 = t.g1(bi);
       const float* xn = x + n * C * HW;
       float* yn = y + n * Cout * L;
       for (int64_t p0 = g0; p0 < g1; p0 += GPP) {
@@ -367,22 +425,27 @@ inline void conv_forward_winograd_scheme(const ConvSpec& s, const float* x, cons
         __mmask16 lm[GPP][S::NMASK];
         for (int64_t q = 0; q < ng; ++q) {
           oh0[q] = (p0 + q) / t.GR * S::TM, ow0[q] = (p0 + q) % t.GR * S::COLS;
-          S::masks(ow0[q] - g.pw, g.W, lm[q]);
+          S::masks(S::origin(ow0[q], g.pw), g.W, lm[q]);
         }
         // V_ξ panels [C][48]; the lanes of missing groups zero (the kernel reads all 48 columns).
         for (int64_t c = 0; c < C; ++c) {
           for (int64_t q = 0; q < ng; ++q)
-            S::input(xn + c * HW, g.H, g.W, oh0[q] - g.ph, ow0[q] - g.pw, lm[q], vbuf + c * NR + q * 16, C * NR);
+            sc.input(xn + c * HW, g.H, g.W, S::origin(oh0[q], g.ph), S::origin(ow0[q], g.pw), lm[q],
+                     vbuf + c * NR + q * 16, C * NR);
           for (int64_t q = ng; q < GPP; ++q)
             for (int xi = 0; xi < NX; ++xi) std::fill_n(vbuf + (xi * C + c) * NR + q * 16, 16, 0.f);
         }
-        for (int xi = 0; xi < NX; ++xi)
-          for (int64_t q = 0; q < mp; ++q)
-            conv_kernel_8x48(C, up + (xi * mp + q) * C * kConvMR, vbuf + xi * C * NR,
-                             mbuf + (xi * MP + q * kConvMR) * NR, NR, kConvMR, full, false, nullptr);
-        for (int64_t k = 0; k < Cout; ++k)
-          for (int64_t q = 0; q < ng; ++q)
-            S::output(mbuf + k * NR + q * 16, MP * NR, bias ? bias[k] : 0.f, yn + k * L, g.Ho, g.Wo, oh0[q], ow0[q]);
+        for (int64_t q0 = 0; q0 < mp; q0 += qc) {
+          const int64_t nq = std::min(qc, mp - q0), rows = nq * kConvMR;
+          for (int xi = 0; xi < NX; ++xi)
+            for (int64_t q = 0; q < nq; ++q)
+              conv_kernel_8x48(C, up + (xi * mp + q0 + q) * C * kConvMR, vbuf + xi * C * NR,
+                               mbuf + (xi * rows + q * kConvMR) * NR, NR, kConvMR, full, false, nullptr);
+          for (int64_t k = q0 * kConvMR; k < std::min(Cout, (q0 + nq) * kConvMR); ++k)
+            for (int64_t q = 0; q < ng; ++q)
+              sc.output(mbuf + (k - q0 * kConvMR) * NR + q * 16, rows * NR, bias ? bias[k] : 0.f, yn + k * L, g.Ho,
+                        g.Wo, oh0[q], ow0[q]);
+        }
       }
     }
   });
@@ -393,10 +456,37 @@ inline void conv_forward_winograd_avx512(const ConvSpec& s, const float* x, cons
                                          float* y) {
   if (WinogradF2x2K3x3::applies(s.g))
     conv_forward_winograd_scheme<WinogradF2x2K3x3>(s, x, w, bias, y);
+  else if (WinogradS2K3x3::applies(s.g))
+    conv_forward_winograd_scheme<WinogradS2K3x3>(s, x, w, bias, y);
   else if (WinogradF4K5x1::applies(s.g))
     conv_forward_winograd_scheme<WinogradF4K5x1>(s, x, w, bias, y);
   else
     conv_forward_winograd_scheme<WinogradF4K1x5>(s, x, w, bias, y);
+}
+
+// gX of a 3×3 stride-2 conv (dilation 1, one group) by WinogradS2K3x3T where it pays: >= 32 channels each way
+// (as the forward schemes), at most 25 % of the computed gX dropped as tile padding (tiles of 4 rows × 64 columns).
+inline bool winograd_backward_input_ok(const ConvSpec& s) {
+  const Window2d& g = s.g;
+  if (!(WinogradS2K3x3::applies(g) && g.dh == 1 && g.dw == 1 && s.groups == 1 && s.C >= 32 && s.Cout >= 32 &&
+        g.H >= 1 && g.W >= 1 && g.Ho >= 1 && g.Wo >= 1))
+    return false;
+  const int64_t computed = (g.H + 3) / 4 * 4 * ((g.W + 63) / 64 * 64);
+  return 4 * computed <= 5 * g.H * g.W;
+}
+
+// gX (N × C × H × W) of a 3×3 stride-2 conv with dilation 1 and one group, from gY and w (C_out × C × 3 × 3): the
+// forward driver on gY with the channels swapped (see conv2d_winograd_s2.hpp).
+inline void conv_backward_input_winograd_avx512(const ConvSpec& s, const float* gy, const float* w, float* gx) {
+  const Window2d& g = s.g;
+  ConvSpec t = s;
+  t.C = t.Cg = s.Cout, t.Cout = t.Coutg = s.C, t.K = s.Cout * 9;
+  t.g.H = g.Ho, t.g.W = g.Wo, t.g.Ho = g.H, t.g.Wo = g.W;
+  float* wt = thread_scratch<WinogradScratch, float>(8, size_t(s.C * s.Cout * 9));
+  for (int64_t c = 0; c < s.C; ++c)
+    for (int64_t o = 0; o < s.Cout; ++o)
+      std::copy_n(w + (o * s.C + c) * 9, 9, wt + (c * s.Cout + o) * 9);
+  conv_forward_winograd_scheme(t, gy, wt, nullptr, gx, WinogradS2K3x3T{int(g.ph & 1), int(g.pw & 1)});
 }
 
 }  // namespace detail
