@@ -7,11 +7,17 @@
 // Every plane is computed (and its gradient scattered) by one block, so results do not depend on the thread count.
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "../core/tensor.hpp"
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
 
 namespace gatedrccb {
 
@@ -55,6 +61,110 @@ inline PoolGeom pool_geom(const char* op, const Shape& in, Int2 k, Int2 s, Int2 
   return g;
 }
 
+// The fp32 forwards of max_pool2d and avg_pool2d 16 output columns at a time (AVX-512 builds); a knob so that tests
+// can compare them with the scalar loops, which they reproduce bit for bit (max_pool2d: the maxima and the indices
+// the gradient is routed by; avg_pool2d: each window summed in the same order, the missing taps as + 0, which
+// leaves a sum that starts at + 0 unchanged).
+inline bool& pool_avx512_enabled() {
+  static bool on = true;
+  return on;
+}
+
+// Whether the vector paths' 32-bit lane arithmetic holds: every tap column (from -pw to the last chunk's last lane
+// at the last kernel column), the flat index h·W + column, and avg_pool2d's divisors fit an int32.
+inline bool pool_fits_int32(const PoolGeom& g) {
+  constexpr int64_t lim = std::numeric_limits<int32_t>::max();
+  const int64_t last_col = (g.Wo + 15) * g.sw + (g.kw - 1) * g.dw;
+  return g.kh <= lim / std::max<int64_t>(g.kw, 1) && last_col < lim && g.H * g.W + last_col < lim;
+}
+
+#if defined(__AVX512F__)
+// Lanes t of a 16-float load at column off with 0 <= off + t < W.
+inline __mmask16 pool_row_mask(int64_t off, int64_t W) {
+  const int64_t lo = std::clamp<int64_t>(-off, 0, 16), hi = std::clamp<int64_t>(W - off, 0, 16);
+  return hi > lo ? __mmask16(((1u << hi) - 1) & ~((1u << lo) - 1)) : __mmask16(0);
+}
+
+// The taps of one kernel column j for 16 output columns: lane l reads input column c0 + sw·l (col), valid where
+// that lies in [0, W) and the lane is one of the first n; ma and mb mask the two loads of the stride-2 path.
+// Depends on the output columns and j only, so it is set up once per chunk and reused for every kernel row.
+struct PoolTap {
+  int64_t c0 = 0;
+  __m512i col = _mm512_setzero_si512();
+  __mmask16 valid = 0, ma = 0, mb = 0;
+};
+inline PoolTap pool_tap(int64_t c0, int64_t sw, int64_t W, int64_t n) {
+  const __m512i iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  PoolTap t;
+  t.c0 = c0;
+  t.col = _mm512_add_epi32(_mm512_set1_epi32(int32_t(c0)), _mm512_mullo_epi32(iota, _mm512_set1_epi32(int32_t(sw))));
+  const __mmask16 live = n >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n) - 1);
+  t.valid = live & _mm512_cmpge_epi32_mask(t.col, _mm512_setzero_si512()) &
+            _mm512_cmplt_epi32_mask(t.col, _mm512_set1_epi32(int32_t(W)));
+  if (sw == 2) t.ma = pool_row_mask(c0, W), t.mb = pool_row_mask(c0 + 16, W);
+  return t;
+}
+
+// The input row's values at the tap's columns where valid (0 elsewhere): strides 1 and 2 load the row (stride 2:
+// 32 floats, the even ones permuted out), others gather.
+inline __m512 pool_taps(const float* row, int64_t sw, const PoolTap& t) {
+  if (sw == 1) return _mm512_maskz_loadu_ps(t.valid, row + t.c0);
+  if (sw == 2) {
+    const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    if (t.ma == 0xFFFF && t.mb == 0xFFFF && t.valid == 0xFFFF)
+      return _mm512_permutex2var_ps(_mm512_loadu_ps(row + t.c0), even, _mm512_loadu_ps(row + t.c0 + 16));
+    const __m512 a = _mm512_maskz_loadu_ps(t.ma, row + t.c0), b = _mm512_maskz_loadu_ps(t.mb, row + t.c0 + 16);
+    return _mm512_maskz_permutex2var_ps(t.valid, a, even, b);
+  }
+  return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), t.valid, t.col, row, 4);
+}
+
+// The taps of the kernel columns j < kw for the 16 output columns from ow0 (at most 8 kept; kw > 8 sets them up
+// per use).
+struct PoolTaps {
+  PoolTap t[8];
+  const PoolGeom& g;
+  int64_t ow0, n, dw;
+  PoolTaps(const PoolGeom& geom, int64_t ow0_, int64_t n_, int64_t dw_) : g(geom), ow0(ow0_), n(n_), dw(dw_) {
+    for (int64_t j = 0; j < std::min<int64_t>(g.kw, 8); ++j) t[j] = pool_tap(ow0 * g.sw - g.pw + j * dw, g.sw, g.W, n);
+  }
+  PoolTap operator[](int64_t j) const { return j < 8 ? t[j] : pool_tap(ow0 * g.sw - g.pw + j * dw, g.sw, g.W, n); }
+};
+
+// max_pool2d, output row oh of one input plane xpl: out[ow] and (arg not null) arg[ow], ow < Wo. Per lane the taps
+// run in the scalar loop's order (rows i, then columns j); a lane takes a tap inside the input where it is its
+// first such tap, or greater than its maximum so far, or NaN: the scalar loop's rule, so the same first maximum
+// (and last NaN).
+inline void max_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh, float* out, int32_t* arg) {
+  for (int64_t ow0 = 0; ow0 < g.Wo; ow0 += 16) {
+    const int64_t n = std::min<int64_t>(16, g.Wo - ow0);
+    const __mmask16 live = __mmask16((1u << n) - 1);
+    const PoolTaps taps(g, ow0, n, g.dw);
+    __m512 best = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
+    __m512i at = _mm512_set1_epi32(-1);
+    __mmask16 have = 0;
+    for (int64_t i = 0; i < g.kh; ++i) {
+      const int64_t h = oh * g.sh - g.ph + i * g.dh;
+      if (h < 0 || h >= g.H) continue;
+      const float* row = xpl + h * g.W;
+      const __m512i hw = _mm512_set1_epi32(int32_t(h * g.W));
+      for (int64_t j = 0; j < g.kw; ++j) {
+        const PoolTap t = taps[j];
+        if (!t.valid) continue;
+        const __m512 v = pool_taps(row, g.sw, t);
+        const __mmask16 upd = t.valid & __mmask16(~have | _mm512_cmp_ps_mask(v, best, _CMP_GT_OQ) |
+                                                  _mm512_cmp_ps_mask(v, v, _CMP_UNORD_Q));
+        best = _mm512_mask_mov_ps(best, upd, v);
+        at = _mm512_mask_mov_epi32(at, upd, _mm512_add_epi32(t.col, hw));
+        have = __mmask16(have | t.valid);
+      }
+    }
+    _mm512_mask_storeu_ps(out + ow0, live, best);
+    if (arg) _mm512_mask_storeu_epi32(arg + ow0, live, at);
+  }
+}
+#endif
+
 inline int64_t plane_grain(int64_t work_per_plane) { return std::max<int64_t>(1, 16384 / std::max<int64_t>(work_per_plane, 1)); }
 
 // avg_pool2d's window for output (oh, ow): [h0, h1) × [w0, w1) inside the input, and the divisor.
@@ -71,6 +181,27 @@ inline AvgWin avg_window(const PoolGeom& g, int64_t oh, int64_t ow, bool count_i
   return {h0, h1, w0, w1, count_include_pad ? padded : (h1 - h0) * (w1 - w0)};
 }
 
+#if defined(__AVX512F__)
+// avg_pool2d, output row oh of one input plane xpl into out[ow], ow < Wo: per lane the window's rows, then its
+// columns, in the scalar loop's order; div the divisors of the row's outputs (avg_window's).
+inline void avg_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh, const int32_t* div, float* out) {
+  const AvgWin w = avg_window(g, oh, 0, true);  // the rows [h0, h1) (the same for every column)
+  for (int64_t ow0 = 0; ow0 < g.Wo; ow0 += 16) {
+    const int64_t n = std::min<int64_t>(16, g.Wo - ow0);
+    const __mmask16 live = __mmask16((1u << n) - 1);
+    const PoolTaps taps(g, ow0, n, 1);
+    __m512 s = _mm512_setzero_ps();
+    for (int64_t h = w.h0; h < w.h1; ++h)
+      for (int64_t j = 0; j < g.kw; ++j) {
+        const PoolTap t = taps[j];
+        if (t.valid) s = _mm512_add_ps(s, pool_taps(xpl + h * g.W, g.sw, t));
+      }
+    const __m512 d = _mm512_maskz_cvtepi32_ps(live, _mm512_maskz_loadu_epi32(live, div + ow0));
+    _mm512_mask_storeu_ps(out + ow0, live, _mm512_maskz_div_ps(live, s, d));
+  }
+}
+#endif
+
 }  // namespace detail
 
 template <class T>
@@ -83,17 +214,36 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
   const T* xp = x.data();
   T* op = out.data();
   const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
-  parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
-    for (int64_t p = b; p < e; ++p)
+  bool done = false;
+#if defined(__AVX512F__)
+  if constexpr (std::is_same_v<T, float>)
+    // Column strides 1 and 2 only: the gathers of larger strides measured no faster than the scalar loop here
+    // (3×3 s3 and 4×4 s4 on 256×64×128: 3.9 against 3.5 ms, one thread), unlike max_pool2d's.
+    if (detail::pool_avx512_enabled() && g.sw <= 2 && detail::pool_fits_int32(g)) {
+      done = true;
+      std::vector<int32_t> divs(static_cast<size_t>(L));  // per output: the same for every plane
       for (int64_t oh = 0; oh < g.Ho; ++oh)
-        for (int64_t ow = 0; ow < g.Wo; ++ow) {
-          const auto w = detail::avg_window(g, oh, ow, count_include_pad);
-          T s = 0;
-          for (int64_t h = w.h0; h < w.h1; ++h)
-            for (int64_t c = w.w0; c < w.w1; ++c) s += xp[p * HW + h * g.W + c];
-          op[p * L + oh * g.Wo + ow] = s / T(w.div);
-        }
-  });
+        for (int64_t ow = 0; ow < g.Wo; ++ow)
+          divs[size_t(oh * g.Wo + ow)] = int32_t(detail::avg_window(g, oh, ow, count_include_pad).div);
+      parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
+        for (int64_t p = b; p < e; ++p)
+          for (int64_t oh = 0; oh < g.Ho; ++oh)
+            detail::avg_pool_row_avx512(xp + p * HW, g, oh, divs.data() + oh * g.Wo, op + p * L + oh * g.Wo);
+      });
+    }
+#endif
+  if (!done)
+    parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
+      for (int64_t p = b; p < e; ++p)
+        for (int64_t oh = 0; oh < g.Ho; ++oh)
+          for (int64_t ow = 0; ow < g.Wo; ++ow) {
+            const auto w = detail::avg_window(g, oh, ow, count_include_pad);
+            T s = 0;
+            for (int64_t h = w.h0; h < w.h1; ++h)
+              for (int64_t c = w.w0; c < w.w1; ++c) s += xp[p * HW + h * g.W + c];
+            op[p * L + oh * g.Wo + ow] = s / T(w.div);
+          }
+    });
   if (autograd::should_record<T>({&input})) {
     Shape in_shape = input.shape();
     autograd::record<T>(out, "avg_pool2d", {input}, [g, in_shape, count_include_pad](const Tensor<T>& gout,
@@ -152,6 +302,14 @@ Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
   parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
     for (int64_t p = b; p < e; ++p) {
       const T* xpl = xp + p * HW;
+#if defined(__AVX512F__)
+      if constexpr (std::is_same_v<T, float>)
+        if (detail::pool_avx512_enabled() && detail::pool_fits_int32(g)) {
+          for (int64_t oh = 0; oh < g.Ho; ++oh)
+            detail::max_pool_row_avx512(xpl, g, oh, op + p * L + oh * g.Wo, ap ? ap + p * L + oh * g.Wo : nullptr);
+          continue;
+        }
+#endif
       for (int64_t oh = 0; oh < g.Ho; ++oh)
         for (int64_t ow = 0; ow < g.Wo; ++ow) {
           T best = -std::numeric_limits<T>::infinity();
