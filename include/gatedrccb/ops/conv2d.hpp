@@ -521,14 +521,20 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
   lloc.Hs = Rl, lloc.PPs = Rl * Ws, lloc.CP = g.sh * g.sw * lloc.PPs;
   const int64_t lim = conv_local_copy_floats() == 0 ? 65536 : conv_local_copy_floats();
   const bool local = !prepadded && s.Cg * lloc.CP <= lim;
+  // Pointwise: the phase copy would be x itself (no padding, one phase), so the kernel reads x in place; only the
+  // last panel, whose 48 lanes run past the last position (past the tensor's end for the last image and group),
+  // reads a copy of its columns (tail, zero-padded). The live lanes see the same values either way.
+  const bool inplace = s.pointwise && !prepadded && !local;
   const float* xpad = prepadded;
-  if (!xpad && !local) {
+  if (!xpad && !local && !inplace) {
     float* buf = conv_scratch<float>(size_t(s.N * s.C * lay.CP + lay.slack), 3);
     implicit_phase_copy(g, lay, x, s.N * s.C, buf);
     xpad = buf;
   }
-  std::vector<int64_t> off(static_cast<size_t>(K));
+  std::vector<int64_t> off(static_cast<size_t>(K)), off_tail;
   implicit_offsets(g, local ? lloc : lay, s.Cg, off.data());
+  if (inplace)
+    for (int64_t c = 0; c < K; ++c) off_tail.push_back(c * kConvNR);
   const int64_t kc = kConvKCi * g.kw;
   parallel_for(0, s.N * G * nt, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t blk = b0; blk < b1; ++blk) {
@@ -549,12 +555,24 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
             }
         std::fill_n(buf + s.Cg * lloc.CP, lay.slack, 0.f);
         xg = buf, shift = r0 * Ws;
+      } else if (inplace) {
+        xg = x + (n * s.C + grp * s.Cg) * L;
       } else {
         xg = xpad + (n * s.C + grp * s.Cg) * lay.CP;
       }
       float* out = y + (n * s.Cout + grp * s.Coutg) * L;
       const float* apg = ap + grp * mp * K * kConvMR;
       for (int64_t P0 = q0; P0 < q1; P0 += kConvNR) {
+        const float* bbase = xg + (P0 - shift);
+        const int64_t* offs = off.data();
+        if (inplace && P0 + kConvNR > L) {
+          float* tail = conv_scratch<float>(size_t(K * kConvNR), 7);
+          for (int64_t c = 0; c < K; ++c) {
+            std::copy(xg + c * L + P0, xg + (c + 1) * L, tail + c * kConvNR);
+            std::fill(tail + c * kConvNR + (L - P0), tail + (c + 1) * kConvNR, 0.f);
+          }
+          bbase = tail, offs = off_tail.data();
+        }
         ImplicitStoreMap sm;
         for (int v = 0; v < 3; ++v) {
           const int64_t pos = P0 + 16 * v;
@@ -570,7 +588,7 @@ inline void conv_forward_implicit_avx512(const ConvSpec& s, const float* x, cons
           const int64_t dc = std::min(kc, K - d0);
           const bool last = d0 + dc == K;
           for (int64_t q = 0; q < mp; ++q)
-            conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, xg + (P0 - shift), off.data() + d0,
+            conv_kernel_8x48_implicit(dc, apg + (q * K + d0) * kConvMR, bbase, offs + d0,
                                       out + q * kConvMR * L, L, std::min(kConvMR, s.Coutg - q * kConvMR), sm, d0 > 0,
                                       bias && last ? bias + grp * s.Coutg + q * kConvMR : nullptr);
         }
