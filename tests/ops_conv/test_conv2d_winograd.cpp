@@ -22,23 +22,7 @@ using TF = gatedrccb::Tensor<float>;
 
 #if GATEDRCCB_CONV_AVX512
 
-namespace {
-
 namespace d = gatedrccb::detail;
-
-struct WinoCase {
-  const char* name;
-  gatedrccb::Shape x, w;
-  bool bias;
-  Int2 padding;
-};
-
-void check_close(const std::vector<float>& got, const std::vector<double>& ref, double eps) {
-  REQUIRE(got.size() == ref.size());
-  for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(eps));
-}
-
-}  // namespace
 
 TEST_CASE("conv2d Winograd: the F(4, 5) matrices compute the 5-tap correlation exactly (in double)") {
   using S = d::WinogradF4K5x1;

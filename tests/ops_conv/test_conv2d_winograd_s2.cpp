@@ -25,18 +25,6 @@ namespace {
 
 namespace d = gatedrccb::detail;
 
-struct S2Case {
-  const char* name;
-  gatedrccb::Shape x, w;
-  bool bias;
-  Int2 padding;
-};
-
-void check_close(const std::vector<float>& got, const std::vector<double>& ref, double eps) {
-  REQUIRE(got.size() == ref.size());
-  for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(eps));
-}
-
 // fp32 against double: every output sums C·9 products (its transforms only add); the tolerance grows with √C.
 double grow(int64_t c) { return std::max(1.0, std::sqrt(double(c) / 32.0)); }
 
@@ -44,7 +32,7 @@ double grow(int64_t c) { return std::max(1.0, std::sqrt(double(c) / 32.0)); }
 
 TEST_CASE("conv2d Winograd stride 2: the forward kernel agrees with the definition on ragged tile grids") {
   // Groups of 16 tiles = 32 output columns, patches of 65 input columns (the 65th from one more masked load).
-  const std::vector<S2Case> cs = {
+  const std::vector<WinoCase> cs = {
       {"5x7 input, one short group", {1, 16, 5, 7}, {16, 16, 3, 3}, true, {1, 1}},
       {"19x67, batch 2, C_out 21", {2, 33, 19, 67}, {21, 33, 3, 3}, true, {1, 1}},
       {"pad 0, 64 columns (a group's last patch column past the row)", {1, 34, 12, 64}, {18, 34, 3, 3}, false, {0, 0}},
@@ -77,7 +65,7 @@ TEST_CASE("conv2d Winograd stride 2: the forward kernel agrees with the definiti
 
 TEST_CASE("conv2d Winograd stride 2: the input-gradient kernel agrees with the definition, every padding parity") {
   // gX tiles of 4×4, groups of 16 tiles = 64 gX columns; the tile's phase is the padding's parity, per axis.
-  const std::vector<S2Case> cs = {
+  const std::vector<WinoCase> cs = {
       {"16x64, pad 1", {1, 32, 16, 64}, {40, 32, 3, 3}, false, {1, 1}},
       {"pad 0", {1, 32, 17, 70}, {24, 32, 3, 3}, false, {0, 0}},
       {"pad 2", {1, 16, 9, 37}, {16, 16, 3, 3}, false, {2, 2}},
@@ -106,7 +94,7 @@ TEST_CASE("conv2d Winograd stride 2: the input-gradient kernel agrees with the d
 
 TEST_CASE("conv2d Winograd stride 2: the op runs it where the dispatch says so, forward and input gradient") {
   struct OpCase {
-    S2Case c;
+    WinoCase c;
     bool fwd, bin;
   };
   const std::vector<OpCase> cs = {
@@ -124,7 +112,7 @@ TEST_CASE("conv2d Winograd stride 2: the op runs it where the dispatch says so, 
   };
   uint64_t seed = 7100;
   for (const auto& oc : cs) {
-    const S2Case& c = oc.c;
+    const WinoCase& c = oc.c;
     const std::string case_name = c.name;
     CAPTURE(case_name);
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
