@@ -409,3 +409,47 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
   d::conv_local_copy_floats() = 0;
   d::conv_tile_target() = saved_tile;
 }
+
+#if GATEDRCCB_CONV_AVX512
+TEST_CASE("conv2d: the pointwise forward reads x in place, bitwise the phase copy's results") {
+  // Only the last panel reads a copy (its lanes run past the last position, past the tensor for the last image and
+  // group). Against the same kernel over the phase copy (spec marked not pointwise): a batch, groups, positions
+  // that do and do not fill the last panel, several tiles; the definition as the anchor.
+  const std::vector<ConvCase> cs = {
+      {"36->64, batch 2, 660 positions", {2, 36, 20, 33}, {64, 36, 1, 1}, true, {}},
+      {"groups 2, 680 positions", {1, 8, 17, 40}, {6, 4, 1, 1}, false, {1, 0, 1, 2}},
+      {"768 positions (whole panels), batch 3", {3, 16, 16, 48}, {24, 16, 1, 1}, true, {}},
+      {"one row of 17", {1, 20, 1, 17}, {9, 20, 1, 1}, true, {}},
+  };
+  namespace d = gatedrccb::detail;
+  uint64_t seed = 2300;
+  const int64_t saved_tile = d::conv_tile_target();
+  d::conv_local_copy_floats() = -1;  // never the per-block copy: the whole-image copy or x in place
+  for (const auto& c : cs) {
+    const std::string name = c.name;
+    CAPTURE(name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
+    const auto ref = naive_conv(xd, wd, bd, c.o).to_vector();
+    const TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
+    for (int64_t tile : {0, 300}) {
+      CAPTURE(tile);
+      d::conv_tile_target() = tile;
+      d::ConvSpec s = d::conv_spec(x, w, b, 1, 0, 1, c.o.groups, d::ConvPath::Auto);
+      REQUIRE(s.pointwise);
+      REQUIRE(d::implicit_forward_ok(s));
+      std::vector<float> got[2];
+      for (int inplace = 0; inplace < 2; ++inplace) {
+        s.pointwise = inplace == 1;
+        TF y = TF::empty(naive_conv(xd, wd, bd, c.o).shape());
+        d::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+        got[inplace] = y.to_vector();
+      }
+      CHECK(got[0] == got[1]);
+      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[1][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+    }
+  }
+  d::conv_local_copy_floats() = 0;
+  d::conv_tile_target() = saved_tile;
+}
+#endif
