@@ -1,8 +1,8 @@
-// The AVX-512 forwards of max_pool2d and avg_pool2d (AVX-512 builds): bit for bit the scalar loops
-// (detail::pool_avx512_enabled() off) over kernel sizes, strides (1 and 2 load rows, max_pool2d's 3 gathers), paddings,
-// dilations, ceil_mode, count_include_pad and widths around the 16-lane vectors, on inputs full of ties,
-// infinities and NaNs: the same maxima and gradient routing (the first maximum of each window, the last NaN), the
-// same averages.
+// The AVX-512 paths of max_pool2d and avg_pool2d (AVX-512 builds): bit for bit the scalar loops
+// (detail::pool_avx512_enabled() off) over kernel sizes, strides (1, 2 and avg_pool2d's 4 load rows, max_pool2d's 3
+// gathers), paddings, dilations, ceil_mode, count_include_pad and widths around the 16-lane vectors, on inputs full
+// of ties, infinities and NaNs: the same maxima and gradient routing (the first maximum of each window, the last
+// NaN), the same averages and average gradients.
 #include <doctest/doctest.h>
 
 #include <cstring>
@@ -75,16 +75,18 @@ TEST_CASE("max_pool2d AVX-512: bit for bit the scalar loop, values and gradient 
             }
   CHECK(runs > 300);
 }
-TEST_CASE("avg_pool2d AVX-512: bit for bit the scalar loop") {
+TEST_CASE("avg_pool2d AVX-512: bit for bit the scalar loop, forward and gradient") {
+  // Vector forwards for strides 1, 2 and 4 (kw <= 4), the gradient where windows do not overlap (k <= s); the
+  // other geometries run the scalar loops both ways.
   namespace d = gatedrccb::detail;
   uint64_t seed = 700;
   int runs = 0;
   for (const int64_t k : {1, 2, 3, 4})
-    for (const int64_t s : {1, 2})  // the strides the vector path takes (larger ones stay scalar)
+    for (const int64_t s : {1, 2, 3, 4})
       for (const bool ceil : {false, true})
         for (const bool count_pad : {true, false})
           for (int64_t p = 0; p <= k / 2; ++p)
-            for (const int64_t W : {1, 7, 16, 17, 34, 47}) {
+            for (const int64_t W : {1, 7, 16, 17, 34, 47, 70}) {
               const int64_t H = 5 + (W % 3);
               if (H + 2 * p < k || W + 2 * p < k) continue;
               const std::string geom = "k" + std::to_string(k) + " s" + std::to_string(s) + " p" +
@@ -95,18 +97,25 @@ TEST_CASE("avg_pool2d AVX-512: bit for bit the scalar loop") {
               gatedrccb::Generator gen(seed);
               std::vector<float> xv = TF::rand({1, 3, H, W}, gen).to_vector(), tv = tricky({1, 3, H, W}, seed + 1).to_vector();
               xv.insert(xv.end(), tv.begin(), tv.end());
-              const TF x = TF::from_vector({2, 3, H, W}, xv);
+              const TF x0 = TF::from_vector({2, 3, H, W}, xv);
               seed += 2;
-              std::vector<float> y[2];
+              std::vector<float> y[2], gx[2];
               for (int v = 0; v < 2; ++v) {
                 d::pool_avx512_enabled() = v == 1;
-                y[v] = gatedrccb::avg_pool2d(x, k, s, p, ceil, count_pad).to_vector();
+                TF x = x0.detach().requires_grad_();
+                TF out = gatedrccb::avg_pool2d(x, k, s, p, ceil, count_pad);
+                // Cotangents of both signs (-0 among them) and sizes, so that each divides and rounds.
+                std::vector<float> gv(size_t(out.numel()));
+                for (size_t i = 0; i < gv.size(); ++i) gv[i] = i % 7 == 3 ? -0.f : float(int(i % 5) - 2) * 1.37f + float(i) * 0.01f;
+                out.backward(TF::from_vector(out.shape(), gv));
+                y[v] = out.to_vector(), gx[v] = x.grad().to_vector();
               }
               d::pool_avx512_enabled() = true;
               REQUIRE(same_bits(y[0], y[1]));
+              REQUIRE(same_bits(gx[0], gx[1]));
               ++runs;
             }
-  CHECK(runs > 150);
+  CHECK(runs > 500);
 }
 #else
 TEST_CASE("pool AVX-512: not compiled in (no AVX-512)") { MESSAGE("the AVX-512 pooling kernels need AVX-512; skipped"); }

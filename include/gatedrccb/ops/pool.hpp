@@ -184,20 +184,80 @@ inline AvgWin avg_window(const PoolGeom& g, int64_t oh, int64_t ow, bool count_i
 #if defined(__AVX512F__)
 // avg_pool2d, output row oh of one input plane xpl into out[ow], ow < Wo: per lane the window's rows, then its
 // columns, in the scalar loop's order; div the divisors of the row's outputs (avg_window's).
+// Column stride 4: the taps j < 4 of 16 output columns from input column c0 (lane l: column c0 + 4l + j; 0 outside
+// [0, W)): four row loads, deinterleaved by two rounds of even/odd permutes.
+inline void pool_taps_s4(const float* row, int64_t c0, int64_t W, __m512 tap[4]) {
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_add_epi32(even, _mm512_set1_epi32(1));
+  __m512 r[4];
+  for (int q = 0; q < 4; ++q) r[q] = _mm512_maskz_loadu_ps(pool_row_mask(c0 + 16 * q, W), row + c0 + 16 * q);
+  const __m512 e01 = _mm512_permutex2var_ps(r[0], even, r[1]), o01 = _mm512_permutex2var_ps(r[0], odd, r[1]);
+  const __m512 e23 = _mm512_permutex2var_ps(r[2], even, r[3]), o23 = _mm512_permutex2var_ps(r[2], odd, r[3]);
+  tap[0] = _mm512_permutex2var_ps(e01, even, e23);  // columns 4l
+  tap[1] = _mm512_permutex2var_ps(o01, even, o23);  // 4l + 1
+  tap[2] = _mm512_permutex2var_ps(e01, odd, e23);   // 4l + 2
+  tap[3] = _mm512_permutex2var_ps(o01, odd, o23);   // 4l + 3
+}
+
 inline void avg_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh, const int32_t* div, float* out) {
   const AvgWin w = avg_window(g, oh, 0, true);  // the rows [h0, h1) (the same for every column)
   for (int64_t ow0 = 0; ow0 < g.Wo; ow0 += 16) {
     const int64_t n = std::min<int64_t>(16, g.Wo - ow0);
     const __mmask16 live = __mmask16((1u << n) - 1);
-    const PoolTaps taps(g, ow0, n, 1);
     __m512 s = _mm512_setzero_ps();
-    for (int64_t h = w.h0; h < w.h1; ++h)
-      for (int64_t j = 0; j < g.kw; ++j) {
-        const PoolTap t = taps[j];
-        if (t.valid) s = _mm512_add_ps(s, pool_taps(xpl + h * g.W, g.sw, t));
+    if (g.sw == 4) {  // kw <= 4
+      for (int64_t h = w.h0; h < w.h1; ++h) {
+        __m512 tap[4];
+        pool_taps_s4(xpl + h * g.W, ow0 * 4 - g.pw, g.W, tap);
+        for (int64_t j = 0; j < g.kw; ++j) s = _mm512_add_ps(s, tap[j]);
       }
+    } else {
+      const PoolTaps taps(g, ow0, n, 1);
+      for (int64_t h = w.h0; h < w.h1; ++h)
+        for (int64_t j = 0; j < g.kw; ++j) {
+          const PoolTap t = taps[j];
+          if (t.valid) s = _mm512_add_ps(s, pool_taps(xpl + h * g.W, g.sw, t));
+        }
+    }
     const __m512 d = _mm512_maskz_cvtepi32_ps(live, _mm512_maskz_loadu_epi32(live, div + ow0));
     _mm512_mask_storeu_ps(out + ow0, live, _mm512_maskz_div_ps(live, s, d));
+  }
+}
+
+// avg_pool2d's input gradient where the windows do not overlap (kh <= sh, kw <= sw): each input element lies in at
+// most one window, so the scalar loop's gx = 0 + gy / div is one addition. For 16 input columns from c0 the
+// window of lane c is output column (c + pw) / sw where (c + pw) % sw < kw; AvgGradCols holds, per chunk of 16
+// columns, the first such output column, the lanes' offsets from it and the covered lanes.
+struct AvgGradCols {
+  std::vector<int64_t> base;
+  std::vector<int32_t> rel;
+  std::vector<__mmask16> cov;
+  explicit AvgGradCols(const PoolGeom& g) {
+    const int64_t nch = (g.W + 15) / 16;
+    base.resize(size_t(nch)), rel.resize(size_t(nch * 16)), cov.resize(size_t(nch));
+    for (int64_t q = 0; q < nch; ++q) {
+      base[size_t(q)] = (16 * q + g.pw) / g.sw;
+      unsigned m = 0;
+      for (int64_t l = 0; l < 16; ++l) {
+        const int64_t c = 16 * q + l, o = (c + g.pw) / g.sw;
+        rel[size_t(16 * q + l)] = int32_t(o - base[size_t(q)]);
+        if (c < g.W && o < g.Wo && (c + g.pw) % g.sw < g.kw) m |= 1u << l;
+      }
+      cov[size_t(q)] = __mmask16(m);
+    }
+  }
+};
+
+// Rows [h0, h1) of gx (plane layout, zero-filled) from v, the output row's gy / div.
+inline void avg_pool_grad_rows_avx512(const float* v, const PoolGeom& g, const AvgGradCols& cols, int64_t h0,
+                                      int64_t h1, float* gx) {
+  for (size_t q = 0; q < cols.base.size(); ++q) {
+    const int64_t ob = cols.base[q];
+    const __m512 vv = _mm512_maskz_loadu_ps(pool_row_mask(ob, g.Wo), v + ob);
+    const __m512i idx = _mm512_loadu_si512(cols.rel.data() + 16 * q);
+    const __m512 val = _mm512_add_ps(_mm512_setzero_ps(), _mm512_maskz_permutexvar_ps(cols.cov[q], idx, vv));
+    const __mmask16 in = pool_row_mask(int64_t(16 * q), g.W);
+    for (int64_t h = h0; h < h1; ++h) _mm512_mask_storeu_ps(gx + h * g.W + int64_t(16 * q), in, val);
   }
 }
 #endif
@@ -217,9 +277,10 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
   bool done = false;
 #if defined(__AVX512F__)
   if constexpr (std::is_same_v<T, float>)
-    // Column strides 1 and 2 only: the gathers of larger strides measured no faster than the scalar loop here
-    // (3×3 s3 and 4×4 s4 on 256×64×128: 3.9 against 3.5 ms, one thread), unlike max_pool2d's.
-    if (detail::pool_avx512_enabled() && g.sw <= 2 && detail::pool_fits_int32(g)) {
+    // Column strides 1 and 2 (row loads), and 4 with kw <= 4 (row loads deinterleaved): the gathers of the other
+    // strides measured no faster than the scalar loop here (3×3 s3 and 4×4 s4 on 256×64×128: 3.9 against 3.5 ms,
+    // one thread), unlike max_pool2d's.
+    if (detail::pool_avx512_enabled() && (g.sw <= 2 || (g.sw == 4 && g.kw <= 4)) && detail::pool_fits_int32(g)) {
       done = true;
       std::vector<int32_t> divs(static_cast<size_t>(L));  // per output: the same for every plane
       for (int64_t oh = 0; oh < g.Ho; ++oh)
@@ -253,6 +314,26 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
       const T* gp = gy.data();
       T* xp = gx.data();
       const int64_t L = g.Ho * g.Wo, HW = g.H * g.W;
+#if defined(__AVX512F__)
+      if constexpr (std::is_same_v<T, float>)
+        if (detail::pool_avx512_enabled() && g.kh <= g.sh && g.kw <= g.sw && detail::pool_fits_int32(g)) {
+          std::vector<float> divs(static_cast<size_t>(L));  // per output, as the scalar loop converts them
+          for (int64_t oh = 0; oh < g.Ho; ++oh)
+            for (int64_t ow = 0; ow < g.Wo; ++ow)
+              divs[size_t(oh * g.Wo + ow)] = T(detail::avg_window(g, oh, ow, count_include_pad).div);
+          const detail::AvgGradCols cols(g);
+          parallel_for(0, g.planes, detail::plane_grain(HW), [&](int64_t b, int64_t e) {
+            std::vector<float> v(size_t(g.Wo));
+            for (int64_t p = b; p < e; ++p)
+              for (int64_t oh = 0; oh < g.Ho; ++oh) {
+                for (int64_t ow = 0; ow < g.Wo; ++ow) v[size_t(ow)] = gp[p * L + oh * g.Wo + ow] / divs[size_t(oh * g.Wo + ow)];
+                const auto w = detail::avg_window(g, oh, 0, true);
+                detail::avg_pool_grad_rows_avx512(v.data(), g, cols, w.h0, w.h1, xp + p * HW);
+              }
+          });
+          return std::vector<Tensor<T>>{gx};
+        }
+#endif
       parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
         for (int64_t p = b; p < e; ++p)
           for (int64_t oh = 0; oh < g.Ho; ++oh)
