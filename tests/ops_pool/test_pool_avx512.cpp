@@ -16,6 +16,7 @@
 using gatedrccb::Int2;
 using TF = gatedrccb::Tensor<float>;
 
+#if defined(__AVX512F__)
 namespace {
 
 // Values 0..4 (many ties), with -inf, +inf and NaN sprinkled in.
@@ -37,7 +38,6 @@ bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
 
 }  // namespace
 
-#if defined(__AVX512F__)
 TEST_CASE("max_pool2d AVX-512: bit for bit the scalar loop, values and gradient routing") {
   namespace d = gatedrccb::detail;
   uint64_t seed = 300;

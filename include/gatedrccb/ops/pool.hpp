@@ -61,10 +61,10 @@ inline PoolGeom pool_geom(const char* op, const Shape& in, Int2 k, Int2 s, Int2 
   return g;
 }
 
-// The fp32 forwards of max_pool2d and avg_pool2d 16 output columns at a time (AVX-512 builds); a knob so that tests
-// can compare them with the scalar loops, which they reproduce bit for bit (max_pool2d: the maxima and the indices
-// the gradient is routed by; avg_pool2d: each window summed in the same order, the missing taps as + 0, which
-// leaves a sum that starts at + 0 unchanged).
+// The fp32 forwards of max_pool2d and avg_pool2d, and avg_pool2d's gradient where windows do not overlap, 16 columns
+// at a time (AVX-512 builds); a knob so that tests can compare them with the scalar loops, which they reproduce bit
+// for bit (max_pool2d: the maxima and the indices the gradient is routed by; avg_pool2d: each window summed in the
+// same order, the missing taps as + 0, which leaves a sum that starts at + 0 unchanged; its gradient 0 + gy / div).
 inline bool& pool_avx512_enabled() {
   static bool on = true;
   return on;
