@@ -452,4 +452,39 @@ TEST_CASE("conv2d: the pointwise forward reads x in place, bitwise the phase cop
   d::conv_local_copy_floats() = 0;
   d::conv_tile_target() = saved_tile;
 }
+
+TEST_CASE("conv2d: the 1x1 input gradient with >= 192 output channels runs as a forward reading gY in place") {
+  // gX = conv(gY, Wᵀ): the op's gradient bitwise that kernel's (and the phase copy's, spec marked not pointwise),
+  // close to the definition; batches, groups, positions past the last whole panel. With 300 output channels per
+  // group the GEMM path would round differently (its K chunks of 256 against the implicit kernel's one), so the
+  // bitwise check also says which path the op took.
+  const std::vector<ConvCase> cs = {
+      {"40->200 at 9x70", {1, 40, 9, 70}, {200, 40, 1, 1}, false, {}},
+      {"groups 2, batch 2, 80->600 at 5x33", {2, 80, 5, 33}, {600, 40, 1, 1}, false, {1, 0, 1, 2}},
+  };
+  namespace d = gatedrccb::detail;
+  uint64_t seed = 2500;
+  for (const auto& c : cs) {
+    const std::string name = c.name;
+    CAPTURE(name);
+    TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
+    const TD gyd = gradcheck::uniform(naive_conv(xd, wd, TD(), c.o).shape(), seed++);
+    const TF w = to_float(wd), gy = to_float(gyd);
+    TF x = to_float(xd).requires_grad_();
+    gatedrccb::conv2d(x, w, TF(), 1, 0, 1, c.o.groups).backward(gy);
+    d::ConvSpec s = d::conv_spec(x, w, TF(), 1, 0, 1, c.o.groups, d::ConvPath::Auto);
+    REQUIRE(s.pointwise);
+    REQUIRE(d::implicit_backward_input_ok(s));
+    std::vector<float> got[2];
+    for (int inplace = 0; inplace < 2; ++inplace) {
+      s.pointwise = inplace == 1;
+      TF gk = TF::empty(x.shape());
+      d::conv_backward_input_implicit_avx512(s, gy.data(), w.data(), gk.data());
+      got[inplace] = gk.to_vector();
+    }
+    CHECK(got[0] == got[1]);
+    CHECK(x.grad().to_vector() == got[1]);
+    check_close(got[1], naive_input_grad(gyd, wd, c.x, c.o), 1e-5 * std::sqrt(double(c.w[0] / c.o.groups) / 32.0));
+  }
+}
 #endif

@@ -667,7 +667,8 @@ inline void conv_backward_input_implicit_avx512(const ConvSpec& s, const float* 
   const int64_t taps = g.taps(), G = s.groups;
   ConvSpec t = s;
   t.C = s.Cout, t.Cout = s.C, t.Cg = s.Coutg, t.Coutg = s.Cg, t.K = s.Coutg * taps;
-  t.pointwise = t.depthwise = false;
+  t.pointwise = s.pointwise;  // 1×1: the transposed conv is pointwise too, and reads gY in place
+  t.depthwise = false;
   t.g.H = g.Ho, t.g.W = g.Wo, t.g.Ho = g.H, t.g.Wo = g.W;
   t.g.ph = (g.kh - 1) * g.dh - g.ph, t.g.pw = (g.kw - 1) * g.dw - g.pw;
   set_default_tiles(t);
@@ -1527,10 +1528,13 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
   if constexpr (std::is_same_v<T, float>) {
     if (!conv_avx512_enabled()) return false;
     // As forward convolutions the input gradients have C/groups output rows: with few (the stems' 3, convf1's 2)
-    // the 8-row panels run mostly empty, where W_gᵀ · gY has (C/groups)·kh·kw rows. 1×1: copying gY costs more
-    // than the scatter it saves.
+    // the 8-row panels run mostly empty, where W_gᵀ · gY has (C/groups)·kh·kw rows. 1×1 (gY read in place, no
+    // col2im either way) only with >= 192 output channels, where the GEMM path's packing of gY (C_out/groups rows
+    // per tile and chunk) costs most: A/B 1.14-1.25× on the head (128->256) and convc1 (36->256) at 64×128, 0.91-1.10
+    // with 64 or 128 output channels at 2 threads.
     const bool as_forward = !s.pointwise && s.Cg >= 32;
-    if (as_forward && implicit_backward_input_ok(s))
+    const bool pointwise_as_forward = s.pointwise && s.Cg >= 32 && s.Coutg >= 192;
+    if ((as_forward || pointwise_as_forward) && implicit_backward_input_ok(s))
       conv_backward_input_implicit_avx512(s, gy, w, gx);
     else if (as_forward && conv_winograd_enabled() && winograd_backward_input_ok(s))
       conv_backward_input_winograd_avx512(s, gy, w, gx);
