@@ -2,6 +2,9 @@
 // clipped for the grid gradient), nearest rounding half to even, gradients for input and grid, bad arguments.
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/arithmetic.hpp>
 #include <gatedrccb/ops/grid_sample.hpp>
@@ -81,10 +84,51 @@ TEST_CASE("grid_sample gradients for input and grid") {
   gradcheck::check_all(cases);
 }
 
+TEST_CASE("grid_sample forward over several position blocks agrees with a per-pixel definition") {
+  // 2 images × 3 channels, 37×41 = 1517 output positions (blocks of 512: two whole, one partial per image), taps
+  // in and out of the image, every mode, padding and align_corners; the reference samples each output alone.
+  gatedrccb::Generator gen(5);
+  const int64_t N = 2, C = 3, H = 9, W = 14, Ho = 37, Wo = 41;
+  const auto x = Tensor<double>::randn({N, C, H, W}, gen);
+  const auto g = Tensor<double>::rand({N, Ho, Wo, 2}, gen) * 2.6 - 1.3;
+  const auto xv = x.to_vector(), gv = g.to_vector();
+  for (const bool ac : {false, true})
+    for (const PaddingMode pm : {PaddingMode::Zeros, PaddingMode::Border})
+      for (const SampleMode m : {SampleMode::Bilinear, SampleMode::Nearest}) {
+        CAPTURE(ac);
+        CAPTURE(int(pm));
+        CAPTURE(int(m));
+        const auto y = gatedrccb::grid_sample(x, g, m, pm, ac).to_vector();
+        auto pix = [&](double v, int64_t size) {
+          double p = ac ? (v + 1) / 2 * double(size - 1) : ((v + 1) * double(size) - 1) / 2;
+          if (pm == PaddingMode::Border) p = std::min(std::max(p, 0.0), double(size - 1));
+          return p;
+        };
+        for (int64_t n = 0; n < N; ++n)
+          for (int64_t c = 0; c < C; ++c)
+            for (int64_t i = 0; i < Ho * Wo; ++i) {
+              const double px = pix(gv[size_t((n * Ho * Wo + i) * 2)], W), py = pix(gv[size_t((n * Ho * Wo + i) * 2 + 1)], H);
+              auto at = [&](int64_t yy, int64_t xx) {
+                return yy >= 0 && yy < H && xx >= 0 && xx < W ? xv[size_t(((n * C + c) * H + yy) * W + xx)] : 0.0;
+              };
+              double ref;
+              if (m == SampleMode::Nearest) {
+                ref = at(int64_t(std::nearbyint(py)), int64_t(std::nearbyint(px)));
+              } else {
+                const int64_t x0 = int64_t(std::floor(px)), y0 = int64_t(std::floor(py));
+                const double ax = px - double(x0), ay = py - double(y0);
+                ref = at(y0, x0) * (1 - ax) * (1 - ay) + at(y0, x0 + 1) * ax * (1 - ay) + at(y0 + 1, x0) * (1 - ax) * ay +
+                      at(y0 + 1, x0 + 1) * ax * ay;
+              }
+              REQUIRE(y[size_t((n * C + c) * Ho * Wo + i)] == doctest::Approx(ref).epsilon(1e-12));
+            }
+      }
+}
+
 TEST_CASE("grid_sample float agrees with double; thread count does not change results") {
   gatedrccb::Generator gen(3);
   auto x = Tensor<float>::randn({2, 8, 17, 23}, gen);
-  auto g = Tensor<float>::rand({2, 19, 21, 2}, gen) * 2.4f - 1.2f;
+  auto g = Tensor<float>::rand({2, 29, 41, 2}, gen) * 2.4f - 1.2f;  // 1189 positions: several forward blocks
   std::vector<float> first;
   for (int nt : {1, 2}) {
     gatedrccb::set_num_threads(nt);

@@ -10,6 +10,7 @@
 // Gradients for input and grid (pose refinement learns through the grid). Both are gathers or per-plane scatters:
 // the input gradient is accumulated per (n, c) plane, serially over the output positions inside a plane; the grid
 // gradient is a sum over channels per output position. No atomics; identical for any thread count.
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -103,40 +104,50 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
   Tensor<T> out = Tensor<T>::empty({N, C, Ho, Wo});
   const Tensor<T> x = input.detached_contiguous(), gr = grid.detached_contiguous();
 
-  // Pixel coordinates and their derivatives, N×P each (shared by every channel).
-  std::vector<T> px(size_t(N * P)), py(size_t(N * P)), dpx(size_t(N * P)), dpy(size_t(N * P));
+  // Pixel coordinates of grid positions [i0, i0 + m) (flat over N×P) and their derivatives (dqx, dqy may be null).
+  auto coords = [align_corners, padding_mode, H, W](const T* g, int64_t i0, int64_t m, T* qx, T* qy, T* dqx, T* dqy) {
+    for (int64_t i = 0; i < m; ++i) {
+      T dx, dy;
+      qx[i] = detail::grid_unnormalize(g[2 * (i0 + i)], W, align_corners, padding_mode, dx);
+      qy[i] = detail::grid_unnormalize(g[2 * (i0 + i) + 1], H, align_corners, padding_mode, dy);
+      if (dqx) dqx[i] = dx, dqy[i] = dy;
+    }
+  };
   {
-    const T* g = gr.data();
-    parallel_for(0, N * P, 4096, [&](int64_t a, int64_t b) {
-      for (int64_t i = a; i < b; ++i) {
-        px[size_t(i)] = detail::grid_unnormalize(g[2 * i], W, align_corners, padding_mode, dpx[size_t(i)]);
-        py[size_t(i)] = detail::grid_unnormalize(g[2 * i + 1], H, align_corners, padding_mode, dpy[size_t(i)]);
-      }
-    });
-  }
-  {
+    // Blocks of kChunk output positions of one image, every channel: the taps of a position are found once (into
+    // a block-local table that stays in L1/L2) and applied to each channel's plane, instead of once per channel;
+    // and a 3-channel image still splits into many blocks. Each output is the same sum as per plane (bitwise).
+    constexpr int64_t kChunk = 512;
+    const int64_t chunks = (P + kChunk - 1) / kChunk;
     const T* src = x.data();
     T* dst = out.data();
-    parallel_for(0, N * C, 1, [&](int64_t p0, int64_t p1) {
-      for (int64_t pl = p0; pl < p1; ++pl) {
-        const int64_t n = pl / C;
-        const T* s = src + pl * H * W;
-        T* o = dst + pl * P;
-        const T* qx = px.data() + n * P;
-        const T* qy = py.data() + n * P;
+    parallel_for(0, N * chunks, 1, [&](int64_t b0, int64_t b1) {
+      int64_t idx[kChunk][4];
+      T wt[kChunk][4], qx[kChunk], qy[kChunk];
+      for (int64_t blk = b0; blk < b1; ++blk) {
+        const int64_t n = blk / chunks, i0 = blk % chunks * kChunk, m = std::min(P, i0 + kChunk) - i0;
+        coords(gr.data(), n * P + i0, m, qx, qy, nullptr, nullptr);
         if (mode == SampleMode::Nearest) {
-          for (int64_t i = 0; i < P; ++i) {
-            const int64_t t = detail::nearest_tap(qx[i], qy[i], H, W);
-            o[i] = t < 0 ? T(0) : s[t];
-          }
+          for (int64_t i = 0; i < m; ++i) idx[i][0] = detail::nearest_tap(qx[i], qy[i], H, W);
         } else {
           detail::BilinearTaps<T> tp;
-          for (int64_t i = 0; i < P; ++i) {
+          for (int64_t i = 0; i < m; ++i) {
             detail::bilinear_taps(qx[i], qy[i], H, W, tp);
-            T v = T(0);
-            for (int j = 0; j < 4; ++j)
-              if (tp.idx[j] >= 0) v += tp.w[j] * s[tp.idx[j]];
-            o[i] = v;
+            for (int j = 0; j < 4; ++j) idx[i][j] = tp.idx[j], wt[i][j] = tp.w[j];
+          }
+        }
+        for (int64_t c = 0; c < C; ++c) {
+          const T* s = src + (n * C + c) * H * W;
+          T* o = dst + (n * C + c) * P + i0;
+          if (mode == SampleMode::Nearest) {
+            for (int64_t i = 0; i < m; ++i) o[i] = idx[i][0] < 0 ? T(0) : s[idx[i][0]];
+          } else {
+            for (int64_t i = 0; i < m; ++i) {
+              T v = T(0);
+              for (int j = 0; j < 4; ++j)
+                if (idx[i][j] >= 0) v += wt[i][j] * s[idx[i][j]];
+              o[i] = v;
+            }
           }
         }
       }
@@ -147,7 +158,17 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
     Tensor<T> xs = grid.requires_grad() && mode == SampleMode::Bilinear ? x.detach() : Tensor<T>();
     autograd::record<T>(
         out, "grid_sample", {input, grid},
-        [xs, px, py, dpx, dpy, N, C, H, W, Ho, Wo, P, mode, gs](const Tensor<T>& g, const std::vector<bool>& need) {
+        [xs, gr, coords, N, C, H, W, Ho, Wo, P, mode, gs](const Tensor<T>& g, const std::vector<bool>& need) {
+          // The pixel coordinates and their derivatives, N×P each (shared by every channel), found again from the
+          // saved grid (as the input is saved: like every op here, no guard against changing them in place before
+          // backward), so that the forward allocates nothing but its output. Tensors, not vectors: their blocks come
+          // from the storage cache, without zero-filling fresh pages every call.
+          Tensor<T> cpx = Tensor<T>::empty({N * P}), cpy = Tensor<T>::empty({N * P}),
+                    cdx = Tensor<T>::empty({N * P}), cdy = Tensor<T>::empty({N * P});
+          T *px = cpx.data(), *py = cpy.data(), *dpx = cdx.data(), *dpy = cdy.data();
+          parallel_for(0, N * P, 4096, [&](int64_t a, int64_t b) {
+            coords(gr.data(), a, b - a, px + a, py + a, dpx + a, dpy + a);
+          });
           const Tensor<T> gc = g.detached_contiguous();
           const T* go = gc.data();
           Tensor<T> gin, ggrid;
@@ -160,8 +181,8 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
                 const int64_t n = pl / C;
                 T* dp = d + pl * H * W;
                 const T* gp = go + pl * P;
-                const T* qx = px.data() + n * P;
-                const T* qy = py.data() + n * P;
+                const T* qx = px + n * P;
+                const T* qy = py + n * P;
                 if (mode == SampleMode::Nearest) {
                   for (int64_t i = 0; i < P; ++i) {
                     const int64_t t = detail::nearest_tap(qx[i], qy[i], H, W);
