@@ -1,5 +1,5 @@
-// conv2d forward and forward+backward on the network's real shapes at a 256×512 input, plus pooling and
-// interpolate, on 1 and 2 threads. GFLOP/s against PERFORMANCE.md's limits (fp32 FMA peak ≈ 217 GFLOP/s on 1 core,
+// conv2d forward and forward+backward on the network's real shapes at a 256×512 input, plus pooling,
+// interpolate and grid_sample, on 1 and 2 threads. GFLOP/s against PERFORMANCE.md's limits (fp32 FMA peak ≈ 217 GFLOP/s on 1 core,
 // ≈ 410 on 2; oneDNN ≈ 350 on its best 3×3 shapes); GB/s for pooling and resampling (triad ≈ 16 GB/s).
 // bench/torch_conv.py runs the same cases in PyTorch and prints the ratio against this program's JSON.
 //
@@ -13,6 +13,8 @@
 //   Pooling: CREStereo's 1/8 and 1/16 features, avg 2×2 and 4×4 of the 1/4 map (256 ch, 64×128).
 //   Interpolate: flow hand-over 2 ch 32×64 → 64×128 bilinear align_corners=true; gated features upsampled 256 ch
 //   64×128 → 128×256 bilinear align_corners=false.
+//   grid_sample (bilinear, gradients for input and grid): the registration's warp of 128-ch 1/4 features
+//   (zeros) and of a 3-ch 256×512 image (border), on a grid of a few pixels' motion.
 // Usage: bench_conv [out.json] [filter-substring] [--cpu]
 // --cpu: 1 thread only, timed by the thread's CPU clock (min over the runs). On the shared, overloaded 2-core box
 // wall-clock medians mostly measure the other processes; CPU time measures the kernel (torch_conv.py --cpu too).
@@ -27,6 +29,7 @@
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/arithmetic.hpp>
 #include <gatedrccb/ops/conv2d.hpp>
+#include <gatedrccb/ops/grid_sample.hpp>
 #include <gatedrccb/ops/interpolate.hpp>
 #include <gatedrccb/ops/pool.hpp>
 
@@ -200,6 +203,54 @@ int main(int argc, char** argv) {
         bench::do_not_optimize(xi);
       });
       rep.add(row(m.name + " fwd+bwd", shp, nt, tb, 0, 2.0 * bytes / tb.median_ms * 1e-6, t1b));
+      if (nt == 1) t1f = tf.median_ms, t1b = tb.median_ms;
+    }
+  }
+  // grid_sample, bilinear, gradients for the input and the grid (pose refinement learns through it): the
+  // registration's warp of 1/4 features (align_corners=false, zeros) and a full-size image warp (border). The grid
+  // is the identity (pixel centres) plus N(0, 0.05²) in normalised units: a few pixels of motion.
+  struct GridCase {
+    std::string name;
+    Shape in;
+    gatedrccb::PaddingMode pad;
+  };
+  const std::vector<GridCase> gcs = {
+      {"grid_sample bilinear zeros 128ch 64x128", {1, 128, 64, 128}, gatedrccb::PaddingMode::Zeros},
+      {"grid_sample bilinear border 3ch 256x512", {1, 3, 256, 512}, gatedrccb::PaddingMode::Border},
+  };
+  for (const auto& c : gcs) {
+    if (!filter.empty() && c.name.find(filter) == std::string::npos) continue;
+    const int64_t H = c.in[2], W = c.in[3];
+    std::vector<float> gv(size_t(H * W * 2));
+    TF noise = TF::randn({H * W * 2}, gen);
+    const float* np = noise.data();
+    for (int64_t h = 0; h < H; ++h)
+      for (int64_t w = 0; w < W; ++w) {
+        const size_t i = size_t((h * W + w) * 2);
+        gv[i] = float(2 * w + 1) / float(W) - 1.f + 0.05f * np[i];
+        gv[i + 1] = float(2 * h + 1) / float(H) - 1.f + 0.05f * np[i + 1];
+      }
+    const TF grid = TF::from_vector({1, H, W, 2}, gv), x = TF::randn(c.in, gen);
+    auto f = [&](const TF& xi, const TF& gi) {
+      return gatedrccb::grid_sample(xi, gi, gatedrccb::SampleMode::Bilinear, c.pad, false);
+    };
+    TF gy = TF::randn(c.in, gen);
+    const double bytes = 4.0 * double(2 * x.numel() + grid.numel());
+    const std::string shp = gatedrccb::shape_str(c.in) + " grid " + gatedrccb::shape_str(grid.shape());
+    double t1f = 0, t1b = 0;
+    for (int nt : thread_counts) {
+      gatedrccb::set_num_threads(nt);
+      auto tf = timed([&] {
+        gatedrccb::NoGradGuard ng;
+        bench::do_not_optimize(f(x, grid));
+      });
+      rep.add(row(c.name + " fwd", shp, nt, tf, 0, bytes / tf.median_ms * 1e-6, t1f));
+      auto tb = timed([&] {
+        TF xi = x.detach().requires_grad_(), gi = grid.detach().requires_grad_();
+        f(xi, gi).backward(gy);
+        bench::do_not_optimize(gi);
+      });
+      rep.add(row(c.name + " fwd+bwd", shp, nt, tb, 0, 2.0 * bytes / tb.median_ms * 1e-6, t1b));
       if (nt == 1) t1f = tf.median_ms, t1b = tb.median_ms;
     }
   }

@@ -58,9 +58,22 @@ class Report {
     std::fflush(stdout);
   }
   void header() const { std::printf("== %s ==\n", title_.c_str()); }
-  // Writes every row as a JSON array of objects.
+  // Writes every row as a JSON array of objects, to path + ".tmp" renamed over path once complete (an interrupted
+  // run leaves the previous file whole).
   void write_json(const std::string& path) const {
-    std::ofstream f(path);
+    const std::string tmp = path + ".tmp";
+    std::ofstream f(tmp);
+    write_rows(f);
+    f.close();
+    if (!f) {
+      std::fprintf(stderr, "bench: could not write %s\n", tmp.c_str());
+      return;
+    }
+    if (std::rename(tmp.c_str(), path.c_str()) != 0) std::fprintf(stderr, "bench: could not rename %s\n", tmp.c_str());
+  }
+
+ private:
+  void write_rows(std::ofstream& f) const {
     f << "{\"title\": \"" << title_ << "\", \"rows\": [\n";
     for (size_t i = 0; i < rows_.size(); ++i) {
       const Row& r = rows_[i];
@@ -72,7 +85,6 @@ class Report {
     f << "]}\n";
   }
 
- private:
   std::string title_;
   std::vector<Row> rows_;
 };

@@ -12,6 +12,7 @@ overloaded (wall-clock medians then mostly measure the other processes).
 """
 import argparse
 import json
+import os
 import time
 
 import torch
@@ -50,6 +51,10 @@ MEM = [
      lambda t: F.interpolate(t, size=(128, 256), mode="nearest")),
 ]
 
+GRID = [
+    ("grid_sample bilinear zeros 128ch 64x128", (1, 128, 64, 128), "zeros"),
+    ("grid_sample bilinear border 3ch 256x512", (1, 3, 256, 512), "border"),
+]
 
 CPU_MODE = False
 
@@ -156,9 +161,37 @@ def main():
         med, mn = time_it(fwdbwd)
         report(name + " fwd+bwd", med, mn, f"{2 * nbytes / med * 1e-6:6.2f} GB/s")
 
+    # grid_sample as bench_conv: identity grid (pixel centres) + N(0, 0.05^2), gradients for input and grid.
+    for (name, shape, pad) in GRID:
+        if a.filter and a.filter not in name:
+            continue
+        _, _, h, w = shape
+        ys = (2 * torch.arange(h) + 1) / h - 1
+        xs = (2 * torch.arange(w) + 1) / w - 1
+        grid = torch.stack(torch.meshgrid(xs, ys, indexing="xy"), dim=-1).unsqueeze(0)
+        grid = grid + 0.05 * torch.randn(grid.shape)
+        x = torch.randn(*shape)
+        gy = torch.randn(*shape)
+        nbytes = 4.0 * (2 * x.numel() + grid.numel())
+
+        def gfwd():
+            with torch.no_grad():
+                return F.grid_sample(x, grid, mode="bilinear", padding_mode=pad, align_corners=False)
+
+        def gfwdbwd():
+            xi = x.detach().requires_grad_()
+            gi = grid.detach().requires_grad_()
+            F.grid_sample(xi, gi, mode="bilinear", padding_mode=pad, align_corners=False).backward(gy)
+
+        med, mn = time_it(gfwd)
+        report(name + " fwd", med, mn, f"{nbytes / med * 1e-6:6.2f} GB/s")
+        med, mn = time_it(gfwdbwd)
+        report(name + " fwd+bwd", med, mn, f"{2 * nbytes / med * 1e-6:6.2f} GB/s")
+
     if a.json:
-        with open(a.json, "w") as fh:
+        with open(a.json + ".tmp", "w") as fh:
             json.dump({"title": "torch_conv", "torch": torch.__version__, "rows": rows}, fh, indent=1)
+        os.replace(a.json + ".tmp", a.json)
 
 
 if __name__ == "__main__":
