@@ -45,21 +45,34 @@ Moments<A> combine(const Moments<A>& a, const Moments<A>& b) {
   return r;
 }
 
+// Σ_k f(k) over [0, n) as 16 interleaved partial sums (lane k mod 16), added up pairwise at the end: a fixed order
+// that depends on n only, and 16 independent chains (which the compiler may vectorise) where one serial chain of
+// double adds ran at an add per ~4 cycles: layer norm over 256 features was 3-4× slower than PyTorch's.
+template <class A, class F>
+A lane_sum(int64_t n, const F& f) {
+  constexpr int L = 16;
+  A acc[L] = {};
+  int64_t k = 0;
+  for (; k + L <= n; k += L)
+    for (int j = 0; j < L; ++j) acc[j] += f(k + j);
+  for (int j = 0; k + j < n; ++j) acc[j] += f(k + j);
+  for (int w = L / 2; w >= 1; w /= 2)
+    for (int j = 0; j < w; ++j) acc[j] += acc[j + w];
+  return acc[0];
+}
+
 // Two passes over one segment (it sits in cache): mean, then the sum of squared deviations.
 template <class A, class T>
 Moments<A> segment_moments(const T* p, int64_t len) {
   Moments<A> m;
   if (len == 0) return m;
-  A s = 0;
-  for (int64_t i = 0; i < len; ++i) s += A(p[i]);
   m.n = A(len);
-  m.mean = s / m.n;
-  A q = 0;
-  for (int64_t i = 0; i < len; ++i) {
-    const A d = A(p[i]) - m.mean;
-    q += d * d;
-  }
-  m.m2 = q;
+  m.mean = lane_sum<A>(len, [p](int64_t i) { return A(p[i]); }) / m.n;
+  const A mean = m.mean;
+  m.m2 = lane_sum<A>(len, [p, mean](int64_t i) {
+    const A d = A(p[i]) - mean;
+    return d * d;
+  });
   return m;
 }
 
@@ -193,17 +206,12 @@ std::vector<SegSums<acc_t<T>>> norm_seg_sums(const NormLayout& l, const NormStat
       SegSums<A> r;
       if constexpr (PerElem) {
         const T* ws = w + sg.aff;
-        for (int64_t k = 0; k < sg.len; ++k) {
-          const A gw = A(gs[k]) * A(ws[k]);
-          r.dyw += gw;
-          r.dywx += gw * (A(xs[k]) - mean);
-        }
+        r.dyw = lane_sum<A>(sg.len, [gs, ws](int64_t k) { return A(gs[k]) * A(ws[k]); });
+        r.dywx = lane_sum<A>(sg.len, [gs, ws, xs, mean](int64_t k) { return A(gs[k]) * A(ws[k]) * (A(xs[k]) - mean); });
         r.dywx *= rstd;
       } else {
-        for (int64_t k = 0; k < sg.len; ++k) {
-          r.dy += A(gs[k]);
-          r.dyx += A(gs[k]) * (A(xs[k]) - mean);
-        }
+        r.dy = lane_sum<A>(sg.len, [gs](int64_t k) { return A(gs[k]); });
+        r.dyx = lane_sum<A>(sg.len, [gs, xs, mean](int64_t k) { return A(gs[k]) * (A(xs[k]) - mean); });
         r.dyx *= rstd;
         r.dyw = r.dy * A(w[sg.aff]);
         r.dywx = r.dyx * A(w[sg.aff]);
