@@ -11,7 +11,9 @@
 // float), and segments are combined per statistic in a fixed order with Chan's pairwise formula. Parameter
 // gradients are built the same way. So every result is bitwise identical for any thread count.
 #include <cmath>
+#include <cstring>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "kernels.hpp"
@@ -46,20 +48,58 @@ Moments<A> combine(const Moments<A>& a, const Moments<A>& b) {
 }
 
 // Σ_k f(k) over [0, n) as 16 interleaved partial sums (lane k mod 16), added up pairwise at the end: a fixed order
-// that depends on n only, and 16 independent chains (which the compiler may vectorise) where one serial chain of
-// double adds ran at an add per ~4 cycles: layer norm over 256 features was 3-4× slower than PyTorch's.
-template <class A, class F>
-A lane_sum(int64_t n, const F& f) {
-  constexpr int L = 16;
-  A acc[L] = {};
-  int64_t k = 0;
-  for (; k + L <= n; k += L)
-    for (int j = 0; j < L; ++j) acc[j] += f(k + j);
-  for (int j = 0; k + j < n; ++j) acc[j] += f(k + j);
-  for (int w = L / 2; w >= 1; w /= 2)
+// that depends on n only, and 16 independent chains where one serial chain of double adds ran at an add per ~4
+// cycles (layer norm over 256 features was 3-4× slower than PyTorch's).
+constexpr int kSumLanes = 16;
+template <class A>
+A reduce_lanes(A* acc) {
+  for (int w = kSumLanes / 2; w >= 1; w /= 2)
     for (int j = 0; j < w; ++j) acc[j] += acc[j + w];
   return acc[0];
 }
+template <class A, class F>
+A lane_sum(int64_t n, const F& f) {
+  A acc[kSumLanes] = {};
+  int64_t k = 0;
+  for (; k + kSumLanes <= n; k += kSumLanes)
+    for (int j = 0; j < kSumLanes; ++j) acc[j] += f(k + j);
+  for (int j = 0; k + j < n; ++j) acc[j] += f(k + j);
+  return reduce_lanes(acc);
+}
+
+#if defined(__GNUC__) && (defined(__AVX512F__) || defined(__AVX__))
+// The same lanes for float data summed in double, as 16 / kNormVW vectors of kNormVW doubles (GCC/Clang vector
+// extensions: they compile to the target's SIMD without the SLP vectoriser, which CMakeLists.txt turns off for GCC
+// 12; only where vectors of that width are native, so no function passes one in a changed ABI): fv(k) gives the
+// terms of elements k .. k + kNormVW - 1 as a vector, f(k) one term (for the tail).
+#if defined(__AVX512F__)
+constexpr int kNormVW = 8;
+#else
+constexpr int kNormVW = 4;
+#endif
+typedef double NormVd __attribute__((vector_size(8 * kNormVW)));
+typedef float NormVf __attribute__((vector_size(4 * kNormVW)));
+inline NormVd norm_load(const float* p) {
+  NormVf v;
+  std::memcpy(&v, p, sizeof v);
+  return __builtin_convertvector(v, NormVd);
+}
+template <class FV, class F>
+double lane_sum_f32(int64_t n, const FV& fv, const F& f) {
+  constexpr int V = kSumLanes / kNormVW;
+  NormVd a[V] = {};
+  int64_t k = 0;
+  for (; k + kSumLanes <= n; k += kSumLanes)
+    for (int q = 0; q < V; ++q) a[q] += fv(k + q * kNormVW);
+  double acc[kSumLanes];
+  std::memcpy(acc, a, sizeof a);  // lane q·kNormVW + j of acc: element (q·kNormVW + j) mod 16, as in lane_sum
+  for (int j = 0; k + j < n; ++j) acc[j] += f(k + j);
+  return reduce_lanes(acc);
+}
+#define GATEDRCCB_NORM_VSUM 1
+#else
+#define GATEDRCCB_NORM_VSUM 0
+#endif
 
 // Two passes over one segment (it sits in cache): mean, then the sum of squared deviations.
 template <class A, class T>
@@ -67,6 +107,23 @@ Moments<A> segment_moments(const T* p, int64_t len) {
   Moments<A> m;
   if (len == 0) return m;
   m.n = A(len);
+#if GATEDRCCB_NORM_VSUM
+  if constexpr (std::is_same_v<T, float> && std::is_same_v<A, double>) {
+    m.mean = lane_sum_f32(len, [p](int64_t i) { return norm_load(p + i); }, [p](int64_t i) { return A(p[i]); }) / m.n;
+    const A mean = m.mean;
+    m.m2 = lane_sum_f32(
+        len,
+        [p, mean](int64_t i) {
+          const NormVd d = norm_load(p + i) - mean;
+          return d * d;
+        },
+        [p, mean](int64_t i) {
+          const A d = A(p[i]) - mean;
+          return d * d;
+        });
+    return m;
+  }
+#endif
   m.mean = lane_sum<A>(len, [p](int64_t i) { return A(p[i]); }) / m.n;
   const A mean = m.mean;
   m.m2 = lane_sum<A>(len, [p, mean](int64_t i) {
@@ -204,15 +261,30 @@ std::vector<SegSums<acc_t<T>>> norm_seg_sums(const NormLayout& l, const NormStat
       const T* xs = x + sg.off;
       const T* gs = g + sg.off;
       SegSums<A> r;
+      // Σ dy·w (PerElem; dy alone otherwise) and Σ dy·w·(x - mean).
+      const T* ws = PerElem ? w + sg.aff : nullptr;
+      auto gw = [gs, ws](int64_t k) { return PerElem ? A(gs[k]) * A(ws[k]) : A(gs[k]); };
+      auto gwx = [gs, ws, xs, mean](int64_t k) {
+        return (PerElem ? A(gs[k]) * A(ws[k]) : A(gs[k])) * (A(xs[k]) - mean);
+      };
+      A s_gw, s_gwx;
+#if GATEDRCCB_NORM_VSUM
+      if constexpr (std::is_same_v<T, float> && std::is_same_v<A, double>) {
+        auto vgw = [gs, ws](int64_t k) { return PerElem ? norm_load(gs + k) * norm_load(ws + k) : norm_load(gs + k); };
+        s_gw = lane_sum_f32(sg.len, vgw, gw);
+        s_gwx = lane_sum_f32(sg.len, [vgw, xs, mean](int64_t k) { return vgw(k) * (norm_load(xs + k) - mean); }, gwx);
+      } else
+#endif
+      {
+        s_gw = lane_sum<A>(sg.len, gw);
+        s_gwx = lane_sum<A>(sg.len, gwx);
+      }
       if constexpr (PerElem) {
-        const T* ws = w + sg.aff;
-        r.dyw = lane_sum<A>(sg.len, [gs, ws](int64_t k) { return A(gs[k]) * A(ws[k]); });
-        r.dywx = lane_sum<A>(sg.len, [gs, ws, xs, mean](int64_t k) { return A(gs[k]) * A(ws[k]) * (A(xs[k]) - mean); });
-        r.dywx *= rstd;
+        r.dyw = s_gw;
+        r.dywx = s_gwx * rstd;
       } else {
-        r.dy = lane_sum<A>(sg.len, [gs](int64_t k) { return A(gs[k]); });
-        r.dyx = lane_sum<A>(sg.len, [gs, xs, mean](int64_t k) { return A(gs[k]) * (A(xs[k]) - mean); });
-        r.dyx *= rstd;
+        r.dy = s_gw;
+        r.dyx = s_gwx * rstd;
         r.dyw = r.dy * A(w[sg.aff]);
         r.dywx = r.dyx * A(w[sg.aff]);
       }
