@@ -13,25 +13,11 @@ import argparse
 import json
 import math
 import os
-import time
 
 import torch
 import torch.nn.functional as F
 
-
-def time_it(f, reps=9, budget_s=1.5, warmup=2):
-    for _ in range(warmup):
-        f()
-    ms = []
-    start = time.perf_counter()
-    while len(ms) < reps:
-        t0 = time.perf_counter()
-        f()
-        ms.append((time.perf_counter() - t0) * 1e3)
-        if len(ms) >= 3 and time.perf_counter() - start > budget_s:
-            break
-    ms.sort()
-    return ms[len(ms) // 2], ms[0]
+from torch_conv import time_it  # the same median-after-warm-up timing (bench/ is the script's directory)
 
 
 def linear_attention(q, k, v):
@@ -63,7 +49,7 @@ def main():
     rows = []
 
     def report(name, f, reps=9):
-        med, mn = time_it(f, reps)
+        med, mn = time_it(f, reps, budget_s=1.5)
         ref = ours.get((name, a.threads))
         ratio = f"  torch/gatedrccb x{med / ref:.2f} (gatedrccb {ref:.3f} ms)" if ref else ""
         print(f"{name:36s} {a.threads} thr  median {med:9.3f} ms  min {mn:9.3f} ms{ratio}", flush=True)

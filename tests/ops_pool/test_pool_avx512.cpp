@@ -36,10 +36,28 @@ bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
 }
 
+// op(x) with the vector paths off, then on, each followed by a backward with cotangent gv(i) at output i: both
+// outputs and both input gradients must be bitwise the same.
+template <class Op, class Cot>
+void check_vector_matches_scalar(const TF& x0, const Op& op, const Cot& gv) {
+  std::vector<float> y[2], gx[2];
+  for (int v = 0; v < 2; ++v) {
+    gatedrccb::detail::pool_avx512_enabled() = v == 1;
+    TF x = x0.detach().requires_grad_();
+    TF out = op(x);
+    std::vector<float> g(size_t(out.numel()));
+    for (size_t i = 0; i < g.size(); ++i) g[i] = gv(i);
+    out.backward(TF::from_vector(out.shape(), g));
+    y[v] = out.to_vector(), gx[v] = x.grad().to_vector();
+  }
+  gatedrccb::detail::pool_avx512_enabled() = true;
+  REQUIRE(same_bits(y[0], y[1]));
+  REQUIRE(same_bits(gx[0], gx[1]));
+}
+
 }  // namespace
 
 TEST_CASE("max_pool2d AVX-512: bit for bit the scalar loop, values and gradient routing") {
-  namespace d = gatedrccb::detail;
   uint64_t seed = 300;
   int runs = 0;
   for (const int64_t k : {1, 2, 3, 4})
@@ -56,21 +74,10 @@ TEST_CASE("max_pool2d AVX-512: bit for bit the scalar loop, values and gradient 
                                        std::to_string(dil) + " p" + std::to_string(p) + (ceil ? " ceil" : "") +
                                        " W" + std::to_string(W);
               CAPTURE(geom);
-              const TF x0 = tricky(xs, seed++);
-              std::vector<float> y[2], gx[2];
-              for (int v = 0; v < 2; ++v) {
-                d::pool_avx512_enabled() = v == 1;
-                TF x = x0.detach().requires_grad_();
-                TF out = gatedrccb::max_pool2d(x, k, s, p, dil, ceil);
-                // Distinct cotangents, so that routing to a different tap changes the gradient.
-                std::vector<float> gv(size_t(out.numel()));
-                for (size_t i = 0; i < gv.size(); ++i) gv[i] = float(i + 1);
-                out.backward(TF::from_vector(out.shape(), gv));
-                y[v] = out.to_vector(), gx[v] = x.grad().to_vector();
-              }
-              d::pool_avx512_enabled() = true;
-              REQUIRE(same_bits(y[0], y[1]));
-              REQUIRE(same_bits(gx[0], gx[1]));
+              // Distinct cotangents, so that routing to a different tap changes the gradient.
+              check_vector_matches_scalar(
+                  tricky(xs, seed++), [&](const TF& x) { return gatedrccb::max_pool2d(x, k, s, p, dil, ceil); },
+                  [](size_t i) { return float(i + 1); });
               ++runs;
             }
   CHECK(runs > 300);
@@ -78,7 +85,6 @@ TEST_CASE("max_pool2d AVX-512: bit for bit the scalar loop, values and gradient 
 TEST_CASE("avg_pool2d AVX-512: bit for bit the scalar loop, forward and gradient") {
   // Vector forwards for strides 1, 2 and 4 (kw <= 4), the gradient where windows do not overlap (k <= s); the
   // other geometries run the scalar loops both ways.
-  namespace d = gatedrccb::detail;
   uint64_t seed = 700;
   int runs = 0;
   for (const int64_t k : {1, 2, 3, 4})
@@ -97,22 +103,12 @@ TEST_CASE("avg_pool2d AVX-512: bit for bit the scalar loop, forward and gradient
               gatedrccb::Generator gen(seed);
               std::vector<float> xv = TF::rand({1, 3, H, W}, gen).to_vector(), tv = tricky({1, 3, H, W}, seed + 1).to_vector();
               xv.insert(xv.end(), tv.begin(), tv.end());
-              const TF x0 = TF::from_vector({2, 3, H, W}, xv);
               seed += 2;
-              std::vector<float> y[2], gx[2];
-              for (int v = 0; v < 2; ++v) {
-                d::pool_avx512_enabled() = v == 1;
-                TF x = x0.detach().requires_grad_();
-                TF out = gatedrccb::avg_pool2d(x, k, s, p, ceil, count_pad);
-                // Cotangents of both signs (-0 among them) and sizes, so that each divides and rounds.
-                std::vector<float> gv(size_t(out.numel()));
-                for (size_t i = 0; i < gv.size(); ++i) gv[i] = i % 7 == 3 ? -0.f : float(int(i % 5) - 2) * 1.37f + float(i) * 0.01f;
-                out.backward(TF::from_vector(out.shape(), gv));
-                y[v] = out.to_vector(), gx[v] = x.grad().to_vector();
-              }
-              d::pool_avx512_enabled() = true;
-              REQUIRE(same_bits(y[0], y[1]));
-              REQUIRE(same_bits(gx[0], gx[1]));
+              // Cotangents of both signs (-0 among them) and sizes, so that each divides and rounds.
+              check_vector_matches_scalar(
+                  TF::from_vector({2, 3, H, W}, xv),
+                  [&](const TF& x) { return gatedrccb::avg_pool2d(x, k, s, p, ceil, count_pad); },
+                  [](size_t i) { return i % 7 == 3 ? -0.f : float(int(i % 5) - 2) * 1.37f + float(i) * 0.01f; });
               ++runs;
             }
   CHECK(runs > 500);
