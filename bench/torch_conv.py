@@ -85,6 +85,13 @@ def time_it(f, reps=15, budget_s=2.0, warmup=2):
     return ms[len(ms) // 2], ms[0]
 
 
+def write_rows(path, title, rows):
+    """The rows as JSON, written to path + '.tmp' and renamed over path once complete."""
+    with open(path + ".tmp", "w") as fh:
+        json.dump({"title": title, "torch": torch.__version__, "rows": rows}, fh, indent=1)
+    os.replace(path + ".tmp", path)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("ours", nargs="?", help="bench_conv's JSON output")
@@ -189,9 +196,7 @@ def main():
         report(name + " fwd+bwd", med, mn, f"{2 * nbytes / med * 1e-6:6.2f} GB/s")
 
     if a.json:
-        with open(a.json + ".tmp", "w") as fh:
-            json.dump({"title": "torch_conv", "torch": torch.__version__, "rows": rows}, fh, indent=1)
-        os.replace(a.json + ".tmp", a.json)
+        write_rows(a.json, "torch_conv", rows)
 
 
 if __name__ == "__main__":

@@ -12,12 +12,11 @@ Run it right after bench_norm_attention on the same machine; the shared 2-core b
 import argparse
 import json
 import math
-import os
 
 import torch
 import torch.nn.functional as F
 
-from torch_conv import time_it  # the same median-after-warm-up timing (bench/ is the script's directory)
+from torch_conv import time_it, write_rows  # the same timing and JSON (bench/ is the script's directory)
 
 
 def linear_attention(q, k, v):
@@ -90,9 +89,7 @@ def main():
     report("scaled_dot_product_attention fwd", fwd(lambda: sdpa(sq, sk, sv)), reps=5)
 
     if a.json:
-        with open(a.json + ".tmp", "w") as fh:
-            json.dump({"title": "torch_norm_attention", "torch": torch.__version__, "rows": rows}, fh, indent=1)
-        os.replace(a.json + ".tmp", a.json)
+        write_rows(a.json, "torch_norm_attention", rows)
 
 
 if __name__ == "__main__":
