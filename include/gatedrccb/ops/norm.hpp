@@ -16,12 +16,14 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/scratch.hpp"
 #include "kernels.hpp"
 
 namespace gatedrccb {
 namespace detail {
 
 constexpr int64_t kNormChunk = 8192;  // elements per statistics segment
+struct NormScratch;                   // thread_scratch tag: 0 the moments, 1 the backward sums, 2 their means
 
 // A contiguous run of elements [off, off+len) whose affine index (channel, or element of normalized_shape) starts
 // at `aff`; `group` is the statistics group (channel for batch norm, row for the others).
@@ -138,24 +140,42 @@ Moments<A> segment_moments(const T* p, int64_t len) {
 // element index inside the group, layer norm). Batch norm instead gathers, per channel, the `outer` runs.
 struct NormLayout {
   // Stats groups and how their segments are ordered.
-  int64_t groups = 0;          // number of statistics (C for batch norm, rows for the others)
-  int64_t parts = 0;           // segments per group
-  std::vector<NormSeg> segs;   // groups * parts, group-major, each group's segments in summation order
-  int64_t count = 0;           // elements per group
+  int64_t groups = 0;  // number of statistics (C for batch norm, rows for the others)
+  int64_t parts = 0;   // segments per group
+  int64_t count = 0;   // elements per group
+  // Segment i of groups * parts, group-major, each group's segments in summation order: computed from the shape
+  // (a list of them was a per-call heap block of 32 B per segment, which page-faulted again whenever glibc trimmed
+  // the heap; see bench/README.md, norms).
+  enum class Kind { Batch, RowElem, RowChan } kind = Kind::Batch;
+  int64_t C = 0, S = 0, K = 0, G = 1, Cg = 1, J = 0;
+  int64_t size() const { return groups * parts; }
+  NormSeg seg(int64_t i) const {
+    switch (kind) {
+      case Kind::Batch: {  // i = (c·N + n)·J + j
+        const int64_t c = i / parts, n = i % parts / J, j = i % J;
+        return {(n * C + c) * S + j * kNormChunk, std::min(kNormChunk, S - j * kNormChunk), c, c};
+      }
+      case Kind::RowElem: {  // i = r·J + j
+        const int64_t r = i / J, j = i % J;
+        return {r * K + j * kNormChunk, std::min(kNormChunk, K - j * kNormChunk), j * kNormChunk, r};
+      }
+      default: {  // i = (r·Cg + cg)·J + j
+        const int64_t r = i / parts, cg = i % parts / J, j = i % J;
+        return {r * K + cg * S + j * kNormChunk, std::min(kNormChunk, S - j * kNormChunk), (r % G) * Cg + cg, r};
+      }
+    }
+  }
 };
 
 // Batch norm: x is N×C×S; group c gathers x[n, c, :] for every n, each cut into chunks.
 inline NormLayout batch_layout(int64_t N, int64_t C, int64_t S) {
   NormLayout l;
-  const int64_t J = S == 0 ? 0 : (S + kNormChunk - 1) / kNormChunk;
+  l.kind = NormLayout::Kind::Batch;
+  l.J = S == 0 ? 0 : (S + kNormChunk - 1) / kNormChunk;
+  l.C = C, l.S = S;
   l.groups = C;
-  l.parts = N * J;
+  l.parts = N * l.J;
   l.count = N * S;
-  l.segs.reserve(size_t(C * N * J));
-  for (int64_t c = 0; c < C; ++c)
-    for (int64_t n = 0; n < N; ++n)
-      for (int64_t j = 0; j < J; ++j)
-        l.segs.push_back({(n * C + c) * S + j * kNormChunk, std::min(kNormChunk, S - j * kNormChunk), c, c});
   return l;
 }
 
@@ -164,31 +184,23 @@ inline NormLayout batch_layout(int64_t N, int64_t C, int64_t S) {
 // (layer norm; then G = 1 and the row is cut into plain chunks).
 inline NormLayout row_layout(int64_t R, int64_t G, int64_t Cg, int64_t S, bool per_elem) {
   NormLayout l;
-  const int64_t K = Cg * S;
+  l.K = Cg * S, l.G = G, l.Cg = Cg, l.S = S;
   l.groups = R;
-  l.count = K;
+  l.count = l.K;
   if (per_elem) {
-    const int64_t J = K == 0 ? 0 : (K + kNormChunk - 1) / kNormChunk;
-    l.parts = J;
-    l.segs.reserve(size_t(R * J));
-    for (int64_t r = 0; r < R; ++r)
-      for (int64_t j = 0; j < J; ++j)
-        l.segs.push_back({r * K + j * kNormChunk, std::min(kNormChunk, K - j * kNormChunk), j * kNormChunk, r});
+    l.kind = NormLayout::Kind::RowElem;
+    l.J = l.K == 0 ? 0 : (l.K + kNormChunk - 1) / kNormChunk;
+    l.parts = l.J;
   } else {
-    const int64_t J = S == 0 ? 0 : (S + kNormChunk - 1) / kNormChunk;
-    l.parts = Cg * J;
-    l.segs.reserve(size_t(R * Cg * J));
-    for (int64_t r = 0; r < R; ++r)
-      for (int64_t cg = 0; cg < Cg; ++cg)
-        for (int64_t j = 0; j < J; ++j)
-          l.segs.push_back({r * K + cg * S + j * kNormChunk, std::min(kNormChunk, S - j * kNormChunk),
-                            (r % G) * Cg + cg, r});
+    l.kind = NormLayout::Kind::RowChan;
+    l.J = S == 0 ? 0 : (S + kNormChunk - 1) / kNormChunk;
+    l.parts = Cg * l.J;
   }
   return l;
 }
 
 inline int64_t seg_grain(const NormLayout& l) {
-  const int64_t len = l.segs.empty() ? 1 : l.segs.front().len;
+  const int64_t len = l.size() == 0 ? 1 : l.seg(0).len;
   return grain_for(std::max<int64_t>(len, 1), 32768, 1);
 }
 
@@ -201,9 +213,13 @@ struct NormStats {
 template <class T>
 NormStats<T> norm_stats(const NormLayout& l, const T* x, double eps) {
   using A = acc_t<T>;
-  std::vector<Moments<A>> part(l.segs.size());
-  parallel_for(0, int64_t(l.segs.size()), seg_grain(l), [&](int64_t a, int64_t b) {
-    for (int64_t i = a; i < b; ++i) part[size_t(i)] = segment_moments<A>(x + l.segs[size_t(i)].off, l.segs[size_t(i)].len);
+  // Per-segment moments in the calling thread's scratch (see NormLayout on per-call heap blocks).
+  Moments<A>* part = thread_scratch<NormScratch, Moments<A>>(0, size_t(l.size()));
+  parallel_for(0, l.size(), seg_grain(l), [&](int64_t a, int64_t b) {
+    for (int64_t i = a; i < b; ++i) {
+      const NormSeg sg = l.seg(i);
+      part[size_t(i)] = segment_moments<A>(x + sg.off, sg.len);
+    }
   });
   NormStats<T> st;
   st.mean.resize(size_t(l.groups));
@@ -224,9 +240,9 @@ NormStats<T> norm_stats(const NormLayout& l, const T* x, double eps) {
 // y = (x - mean_g) * rstd_g * w[aff] + b[aff] over every segment (w, b: the affine vectors, ones/zeros if absent).
 template <class T, bool PerElem>
 void norm_apply(const NormLayout& l, const NormStats<T>& st, const T* x, const T* w, const T* b, T* y) {
-  parallel_for(0, int64_t(l.segs.size()), seg_grain(l), [&](int64_t s0, int64_t s1) {
+  parallel_for(0, l.size(), seg_grain(l), [&](int64_t s0, int64_t s1) {
     for (int64_t i = s0; i < s1; ++i) {
-      const NormSeg& sg = l.segs[size_t(i)];
+      const NormSeg sg = l.seg(i);
       const T mean = T(st.mean[size_t(sg.group)]), rstd = T(st.rstd[size_t(sg.group)]);
       const T* xs = x + sg.off;
       T* ys = y + sg.off;
@@ -249,14 +265,15 @@ struct SegSums {
   A dyw = 0, dywx = 0, dy = 0, dyx = 0;
 };
 
+// In the calling thread's scratch: valid until its next norm_seg_sums.
 template <class T, bool PerElem>
-std::vector<SegSums<acc_t<T>>> norm_seg_sums(const NormLayout& l, const NormStats<T>& st, const T* x, const T* g,
-                                             const T* w) {
+const SegSums<acc_t<T>>* norm_seg_sums(const NormLayout& l, const NormStats<T>& st, const T* x, const T* g,
+                                       const T* w) {
   using A = acc_t<T>;
-  std::vector<SegSums<A>> part(l.segs.size());
-  parallel_for(0, int64_t(l.segs.size()), seg_grain(l), [&](int64_t s0, int64_t s1) {
+  SegSums<A>* part = thread_scratch<NormScratch, SegSums<A>>(1, size_t(l.size()));
+  parallel_for(0, l.size(), seg_grain(l), [&](int64_t s0, int64_t s1) {
     for (int64_t i = s0; i < s1; ++i) {
-      const NormSeg& sg = l.segs[size_t(i)];
+      const NormSeg sg = l.seg(i);
       const A mean = st.mean[size_t(sg.group)], rstd = st.rstd[size_t(sg.group)];
       const T* xs = x + sg.off;
       const T* gs = g + sg.off;
@@ -297,10 +314,11 @@ std::vector<SegSums<acc_t<T>>> norm_seg_sums(const NormLayout& l, const NormStat
 // The input gradient of a norm that normalises with batch statistics:
 //   dx = rstd * (dy·w - mean(dy·w) - xhat * mean(dy·w·xhat))   (means over the statistics group)
 template <class T, bool PerElem>
-void norm_input_grad(const NormLayout& l, const NormStats<T>& st, const std::vector<SegSums<acc_t<T>>>& part,
+void norm_input_grad(const NormLayout& l, const NormStats<T>& st, const SegSums<acc_t<T>>* part,
                      const T* x, const T* g, const T* w, T* dx) {
   using A = acc_t<T>;
-  std::vector<A> m_dyw(size_t(l.groups)), m_dywx(size_t(l.groups));
+  A* m_dyw = thread_scratch<NormScratch, A>(2, size_t(2 * l.groups));
+  A* m_dywx = m_dyw + l.groups;
   for (int64_t gr = 0; gr < l.groups; ++gr) {
     A a = 0, b = 0;
     for (int64_t p = 0; p < l.parts; ++p) {
@@ -310,9 +328,9 @@ void norm_input_grad(const NormLayout& l, const NormStats<T>& st, const std::vec
     m_dyw[size_t(gr)] = l.count > 0 ? a / A(l.count) : A(0);
     m_dywx[size_t(gr)] = l.count > 0 ? b / A(l.count) : A(0);
   }
-  parallel_for(0, int64_t(l.segs.size()), seg_grain(l), [&](int64_t s0, int64_t s1) {
+  parallel_for(0, l.size(), seg_grain(l), [&](int64_t s0, int64_t s1) {
     for (int64_t i = s0; i < s1; ++i) {
-      const NormSeg& sg = l.segs[size_t(i)];
+      const NormSeg sg = l.seg(i);
       const size_t gr = size_t(sg.group);
       const T mean = T(st.mean[gr]), rstd = T(st.rstd[gr]);
       const T ma = T(m_dyw[gr]), mb = T(m_dywx[gr]);
@@ -339,13 +357,14 @@ void norm_input_grad(const NormLayout& l, const NormStats<T>& st, const std::vec
 // Weight and bias gradients of a per-channel affine: the segments of each channel summed in a fixed order
 // (channel-major over the layout's segment list).
 template <class T>
-void per_channel_param_grads(const NormLayout& l, const std::vector<SegSums<acc_t<T>>>& part, int64_t C, T* dw,
+void per_channel_param_grads(const NormLayout& l, const SegSums<acc_t<T>>* part, int64_t C, T* dw,
                              T* db) {
   using A = acc_t<T>;
   std::vector<A> sw(size_t(C), A(0)), sb(size_t(C), A(0));
-  for (size_t i = 0; i < l.segs.size(); ++i) {
-    sw[size_t(l.segs[i].aff)] += part[i].dyx;
-    sb[size_t(l.segs[i].aff)] += part[i].dy;
+  for (int64_t i = 0; i < l.size(); ++i) {
+    const size_t aff = size_t(l.seg(i).aff);
+    sw[aff] += part[size_t(i)].dyx;
+    sb[aff] += part[size_t(i)].dy;
   }
   for (int64_t c = 0; c < C; ++c) {
     if (dw) dw[c] = T(sw[size_t(c)]);
@@ -426,7 +445,7 @@ Tensor<T> row_norm(const char* op, const Tensor<T>& input, int64_t R, int64_t G,
                         [=](const Tensor<T>& g_in, const std::vector<bool>& need) {
                           const Tensor<T> g = g_in.detached_contiguous();
                           std::vector<Tensor<T>> grads(3);
-                          std::vector<SegSums<acc_t<T>>> part =
+                          const SegSums<acc_t<T>>* part =
                               per_elem ? norm_seg_sums<T, true>(*layout, *st, xs.data(), g.data(), w->data())
                                        : norm_seg_sums<T, false>(*layout, *st, xs.data(), g.data(), w->data());
                           if (need[0]) {
@@ -542,9 +561,9 @@ Tensor<T> batch_norm(const Tensor<T>& input, const Tensor<T>& running_mean, cons
           // Eval: the statistics are constants, dx = dy * w * rstd.
           T* d = grads[0].data();
           const T* gp = g.data();
-          parallel_for(0, int64_t(layout->segs.size()), detail::seg_grain(*layout), [&](int64_t s0, int64_t s1) {
+          parallel_for(0, layout->size(), detail::seg_grain(*layout), [&](int64_t s0, int64_t s1) {
             for (int64_t i = s0; i < s1; ++i) {
-              const detail::NormSeg& sg = layout->segs[size_t(i)];
+              const detail::NormSeg sg = layout->seg(i);
               const T k = T(st->rstd[size_t(sg.group)]) * (*w)[size_t(sg.aff)];
               for (int64_t e = 0; e < sg.len; ++e) d[sg.off + e] = gp[sg.off + e] * k;
             }
