@@ -10,6 +10,7 @@
 // boundaries depend only on the shape), each segment's (count, mean, M2) in the accumulator type (double for
 // float), and segments are combined per statistic in a fixed order with Chan's pairwise formula. Parameter
 // gradients are built the same way. So every result is bitwise identical for any thread count.
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -23,7 +24,7 @@ namespace gatedrccb {
 namespace detail {
 
 constexpr int64_t kNormChunk = 8192;  // elements per statistics segment
-struct NormScratch;                   // thread_scratch tag: 0 the moments, 1 the backward sums, 2 their means
+struct NormScratch;  // thread_scratch tag: 0 the moments, 1 the backward sums, 2 their means, 3 layer norm's dw, db
 
 // A contiguous run of elements [off, off+len) whose affine index (channel, or element of normalized_shape) starts
 // at `aff`; `group` is the statistics group (channel for batch norm, row for the others).
@@ -382,11 +383,13 @@ void per_elem_param_grads(const NormStats<T>& st, int64_t R, int64_t K, const T*
   if (K == 0) return;
   const int64_t rows = std::max<int64_t>({int64_t(1), (R + kMaxRowBlocks - 1) / kMaxRowBlocks, 32768 / K});
   const int64_t nb = num_blocks(0, R, rows);
-  std::vector<A> pw(size_t(nb * K), A(0)), pb(size_t(nb * K), A(0));
+  A* pw = thread_scratch<NormScratch, A>(3, size_t(2 * nb * K));  // per-call heap blocks fault again: scratch
+  A* pb = pw + nb * K;
+  std::fill(pw, pw + 2 * nb * K, A(0));
   parallel_for(0, R, rows, [&](int64_t r0, int64_t r1) {
     const int64_t blk = r0 / rows;
-    A* sw = pw.data() + blk * K;
-    A* sb = pb.data() + blk * K;
+    A* sw = pw + blk * K;
+    A* sb = pb + blk * K;
     for (int64_t r = r0; r < r1; ++r) {
       const A mean = st.mean[size_t(r)], rstd = st.rstd[size_t(r)];
       const T* xr = x + r * K;
