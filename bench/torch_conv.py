@@ -85,6 +85,13 @@ def time_it(f, reps=15, budget_s=2.0, warmup=2):
     return ms[len(ms) // 2], ms[0]
 
 
+def load_ours(path):
+    """gatedrccb's medians from a bench program's JSON, by (name, threads); empty without a path."""
+    if not path:
+        return {}
+    return {(r["name"], r["threads"]): r["median_ms"] for r in json.load(open(path))["rows"]}
+
+
 def write_rows(path, title, rows):
     """The rows as JSON, written to path + '.tmp' and renamed over path once complete."""
     with open(path + ".tmp", "w") as fh:
@@ -106,10 +113,7 @@ def main():
         a.threads = 1
     torch.set_num_threads(a.threads)
     torch.manual_seed(1)
-    ours = {}
-    if a.ours:
-        for r in json.load(open(a.ours))["rows"]:
-            ours[(r["name"], r["threads"])] = r["median_ms"]
+    ours = load_ours(a.ours)
     rows = []
 
     def report(name, med, mn, extra):

@@ -10,13 +10,12 @@ scaled_dot_product_attention (2.0): both are composed the way LoFTR and the PyTo
 Run it right after bench_norm_attention on the same machine; the shared 2-core box drifts by ±30 %.
 """
 import argparse
-import json
 import math
 
 import torch
 import torch.nn.functional as F
 
-from torch_conv import time_it, write_rows  # the same timing and JSON (bench/ is the script's directory)
+from torch_conv import load_ours, time_it, write_rows  # the same timing and JSON (bench/ is the script's directory)
 
 
 def linear_attention(q, k, v):
@@ -41,10 +40,7 @@ def main():
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(1)
-    ours = {}
-    if a.ours:
-        for r in json.load(open(a.ours))["rows"]:
-            ours[(r["name"], r["threads"])] = r["median_ms"]
+    ours = load_ours(a.ours)
     rows = []
 
     def report(name, f, reps=9):

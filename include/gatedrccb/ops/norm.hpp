@@ -73,8 +73,7 @@ A lane_sum(int64_t n, const F& f) {
 #if defined(__GNUC__) && (defined(__AVX512F__) || defined(__AVX__))
 // The same lanes for float data summed in double, as 16 / kNormVW vectors of kNormVW doubles (GCC/Clang vector
 // extensions: they compile to the target's SIMD without the SLP vectoriser, which CMakeLists.txt turns off for GCC
-// 12; only where vectors of that width are native, so no function passes one in a changed ABI): fv(k) gives the
-// terms of elements k .. k + kNormVW - 1 as a vector, f(k) one term (for the tail).
+// 12; only where vectors of that width are native, so no function passes one in a changed ABI).
 #if defined(__AVX512F__)
 constexpr int kNormVW = 8;
 #else
@@ -82,27 +81,37 @@ constexpr int kNormVW = 4;
 #endif
 typedef double NormVd __attribute__((vector_size(8 * kNormVW)));
 typedef float NormVf __attribute__((vector_size(4 * kNormVW)));
-inline NormVd norm_load(const float* p) {
-  NormVf v;
-  std::memcpy(&v, p, sizeof v);
-  return __builtin_convertvector(v, NormVd);
-}
-template <class FV, class F>
-double lane_sum_f32(int64_t n, const FV& fv, const F& f) {
-  constexpr int V = kSumLanes / kNormVW;
-  NormVd a[V] = {};
-  int64_t k = 0;
-  for (; k + kSumLanes <= n; k += kSumLanes)
-    for (int q = 0; q < V; ++q) a[q] += fv(k + q * kNormVW);
-  double acc[kSumLanes];
-  std::memcpy(acc, a, sizeof a);  // lane q·kNormVW + j of acc: element (q·kNormVW + j) mod 16, as in lane_sum
-  for (int j = 0; k + j < n; ++j) acc[j] += f(k + j);
-  return reduce_lanes(acc);
-}
 #define GATEDRCCB_NORM_VSUM 1
 #else
 #define GATEDRCCB_NORM_VSUM 0
 #endif
+
+// Σ_k term(ld, k) over [0, n) in lane_sum's lanes and order, where term reads its operands through ld: ld(p)
+// is A(*p), or (float data summed in double, where vectors are native) the kNormVW elements from p as doubles,
+// so one term serves both the vector body and the scalar tail.
+template <class A, class T, class Term>
+A lane_sum_terms(int64_t n, const Term& term) {
+  auto scalar = [](const T* p) { return A(*p); };
+#if GATEDRCCB_NORM_VSUM
+  if constexpr (std::is_same_v<T, float> && std::is_same_v<A, double>) {
+    auto vec = [](const float* p) {
+      NormVf v;
+      std::memcpy(&v, p, sizeof v);
+      return __builtin_convertvector(v, NormVd);
+    };
+    constexpr int V = kSumLanes / kNormVW;
+    NormVd a[V] = {};
+    int64_t k = 0;
+    for (; k + kSumLanes <= n; k += kSumLanes)
+      for (int q = 0; q < V; ++q) a[q] += term(vec, k + q * kNormVW);
+    double acc[kSumLanes];
+    std::memcpy(acc, a, sizeof a);  // lane q·kNormVW + j of acc: element (q·kNormVW + j) mod 16, as in lane_sum
+    for (int j = 0; k + j < n; ++j) acc[j] += term(scalar, k + j);
+    return reduce_lanes(acc);
+  }
+#endif
+  return lane_sum<A>(n, [&](int64_t k) { return term(scalar, k); });
+}
 
 // Two passes over one segment (it sits in cache): mean, then the sum of squared deviations.
 template <class A, class T>
@@ -110,27 +119,10 @@ Moments<A> segment_moments(const T* p, int64_t len) {
   Moments<A> m;
   if (len == 0) return m;
   m.n = A(len);
-#if GATEDRCCB_NORM_VSUM
-  if constexpr (std::is_same_v<T, float> && std::is_same_v<A, double>) {
-    m.mean = lane_sum_f32(len, [p](int64_t i) { return norm_load(p + i); }, [p](int64_t i) { return A(p[i]); }) / m.n;
-    const A mean = m.mean;
-    m.m2 = lane_sum_f32(
-        len,
-        [p, mean](int64_t i) {
-          const NormVd d = norm_load(p + i) - mean;
-          return d * d;
-        },
-        [p, mean](int64_t i) {
-          const A d = A(p[i]) - mean;
-          return d * d;
-        });
-    return m;
-  }
-#endif
-  m.mean = lane_sum<A>(len, [p](int64_t i) { return A(p[i]); }) / m.n;
+  m.mean = lane_sum_terms<A, T>(len, [p](auto ld, int64_t k) { return ld(p + k); }) / m.n;
   const A mean = m.mean;
-  m.m2 = lane_sum<A>(len, [p, mean](int64_t i) {
-    const A d = A(p[i]) - mean;
+  m.m2 = lane_sum_terms<A, T>(len, [p, mean](auto ld, int64_t k) {
+    const auto d = ld(p + k) - mean;
     return d * d;
   });
   return m;
@@ -281,22 +273,16 @@ const SegSums<acc_t<T>>* norm_seg_sums(const NormLayout& l, const NormStats<T>& 
       SegSums<A> r;
       // Σ dy·w (PerElem; dy alone otherwise) and Σ dy·w·(x - mean).
       const T* ws = PerElem ? w + sg.aff : nullptr;
-      auto gw = [gs, ws](int64_t k) { return PerElem ? A(gs[k]) * A(ws[k]) : A(gs[k]); };
-      auto gwx = [gs, ws, xs, mean](int64_t k) {
-        return (PerElem ? A(gs[k]) * A(ws[k]) : A(gs[k])) * (A(xs[k]) - mean);
+      auto gw = [=](auto ld, int64_t k) {  // (ws unused without PerElem)
+        if constexpr (PerElem)
+          return ld(gs + k) * ld(ws + k);
+        else
+          return ld(gs + k);
       };
-      A s_gw, s_gwx;
-#if GATEDRCCB_NORM_VSUM
-      if constexpr (std::is_same_v<T, float> && std::is_same_v<A, double>) {
-        auto vgw = [gs, ws](int64_t k) { return PerElem ? norm_load(gs + k) * norm_load(ws + k) : norm_load(gs + k); };
-        s_gw = lane_sum_f32(sg.len, vgw, gw);
-        s_gwx = lane_sum_f32(sg.len, [vgw, xs, mean](int64_t k) { return vgw(k) * (norm_load(xs + k) - mean); }, gwx);
-      } else
-#endif
-      {
-        s_gw = lane_sum<A>(sg.len, gw);
-        s_gwx = lane_sum<A>(sg.len, gwx);
-      }
+      const A s_gw = lane_sum_terms<A, T>(sg.len, gw);
+      const A s_gwx = lane_sum_terms<A, T>(sg.len, [gw, xs, mean](auto ld, int64_t k) {
+        return gw(ld, k) * (ld(xs + k) - mean);
+      });
       if constexpr (PerElem) {
         r.dyw = s_gw;
         r.dywx = s_gwx * rstd;

@@ -71,11 +71,11 @@ inline bool& pool_avx512_enabled() {
 }
 
 // Whether the vector paths' 32-bit lane arithmetic holds: every tap column (from -pw to the last chunk's last lane
-// at the last kernel column), the flat index h·W + column, and avg_pool2d's divisors fit an int32.
+// at the last kernel column) and the flat index h·W + column fit an int32.
 inline bool pool_fits_int32(const PoolGeom& g) {
   constexpr int64_t lim = std::numeric_limits<int32_t>::max();
   const int64_t last_col = (g.Wo + 15) * g.sw + (g.kw - 1) * g.dw;
-  return g.kh <= lim / std::max<int64_t>(g.kw, 1) && last_col < lim && g.H * g.W + last_col < lim;
+  return last_col < lim && g.H * g.W + last_col < lim;
 }
 
 #if defined(__AVX512F__)
@@ -181,9 +181,16 @@ inline AvgWin avg_window(const PoolGeom& g, int64_t oh, int64_t ow, bool count_i
   return {h0, h1, w0, w1, count_include_pad ? padded : (h1 - h0) * (w1 - w0)};
 }
 
+// Every output's divisor as the scalar loops convert it, T(div) (the same for every plane).
+template <class T>
+std::vector<T> avg_divisors(const PoolGeom& g, bool count_include_pad) {
+  std::vector<T> d(size_t(g.Ho * g.Wo));
+  for (int64_t oh = 0; oh < g.Ho; ++oh)
+    for (int64_t ow = 0; ow < g.Wo; ++ow) d[size_t(oh * g.Wo + ow)] = T(avg_window(g, oh, ow, count_include_pad).div);
+  return d;
+}
+
 #if defined(__AVX512F__)
-// avg_pool2d, output row oh of one input plane xpl into out[ow], ow < Wo: per lane the window's rows, then its
-// columns, in the scalar loop's order; div the divisors of the row's outputs (avg_window's).
 // Column stride 4: the taps j < 4 of 16 output columns from input column c0 (lane l: column c0 + 4l + j; 0 outside
 // [0, W)): four row loads, deinterleaved by two rounds of even/odd permutes.
 inline void pool_taps_s4(const float* row, int64_t c0, int64_t W, __m512 tap[4]) {
@@ -199,7 +206,9 @@ inline void pool_taps_s4(const float* row, int64_t c0, int64_t W, __m512 tap[4])
   tap[3] = _mm512_permutex2var_ps(o01, odd, o23);   // 4l + 3
 }
 
-inline void avg_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh, const int32_t* div, float* out) {
+// avg_pool2d, output row oh of one input plane xpl into out[ow], ow < Wo: per lane the window's rows, then its
+// columns, in the scalar loop's order; div the divisors of the row's outputs (avg_divisors).
+inline void avg_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh, const float* div, float* out) {
   const AvgWin w = avg_window(g, oh, 0, true);  // the rows [h0, h1) (the same for every column)
   for (int64_t ow0 = 0; ow0 < g.Wo; ow0 += 16) {
     const int64_t n = std::min<int64_t>(16, g.Wo - ow0);
@@ -219,8 +228,7 @@ inline void avg_pool_row_avx512(const float* xpl, const PoolGeom& g, int64_t oh,
           if (t.valid) s = _mm512_add_ps(s, pool_taps(xpl + h * g.W, g.sw, t));
         }
     }
-    const __m512 d = _mm512_maskz_cvtepi32_ps(live, _mm512_maskz_loadu_epi32(live, div + ow0));
-    _mm512_mask_storeu_ps(out + ow0, live, _mm512_maskz_div_ps(live, s, d));
+    _mm512_mask_storeu_ps(out + ow0, live, _mm512_maskz_div_ps(live, s, _mm512_maskz_loadu_ps(live, div + ow0)));
   }
 }
 
@@ -282,10 +290,7 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
     // one thread), unlike max_pool2d's.
     if (detail::pool_avx512_enabled() && (g.sw <= 2 || (g.sw == 4 && g.kw <= 4)) && detail::pool_fits_int32(g)) {
       done = true;
-      std::vector<int32_t> divs(static_cast<size_t>(L));  // per output: the same for every plane
-      for (int64_t oh = 0; oh < g.Ho; ++oh)
-        for (int64_t ow = 0; ow < g.Wo; ++ow)
-          divs[size_t(oh * g.Wo + ow)] = int32_t(detail::avg_window(g, oh, ow, count_include_pad).div);
+      const std::vector<float> divs = detail::avg_divisors<float>(g, count_include_pad);
       parallel_for(0, g.planes, detail::plane_grain(L * g.kh * g.kw), [&](int64_t b, int64_t e) {
         for (int64_t p = b; p < e; ++p)
           for (int64_t oh = 0; oh < g.Ho; ++oh)
@@ -317,10 +322,7 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2
 #if defined(__AVX512F__)
       if constexpr (std::is_same_v<T, float>)
         if (detail::pool_avx512_enabled() && g.kh <= g.sh && g.kw <= g.sw && detail::pool_fits_int32(g)) {
-          std::vector<float> divs(static_cast<size_t>(L));  // per output, as the scalar loop converts them
-          for (int64_t oh = 0; oh < g.Ho; ++oh)
-            for (int64_t ow = 0; ow < g.Wo; ++ow)
-              divs[size_t(oh * g.Wo + ow)] = T(detail::avg_window(g, oh, ow, count_include_pad).div);
+          const std::vector<float> divs = detail::avg_divisors<float>(g, count_include_pad);
           const detail::AvgGradCols cols(g);
           parallel_for(0, g.planes, detail::plane_grain(HW), [&](int64_t b, int64_t e) {
             std::vector<float> v(size_t(g.Wo));
