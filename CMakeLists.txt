@@ -64,6 +64,20 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
       target_compile_options(gatedrccb_dev_flags INTERFACE -fno-tree-slp-vectorize)
     endif()
   endif()
+  # On a CPU without AVX-512 the fp32 AVX-512 kernels are not compiled at all; this option compiles them anyway,
+  # emulated by SIMDe through tests/emulation/immintrin.h, so that their tests run on any x86-64 machine (slowly:
+  # CI runs only the fast-path suites this way). Not for tools or benchmarks: emulated kernels are ~10-100x slower.
+  option(GATEDRCCB_EMULATE_AVX512 "Tests only: compile the AVX-512 kernels emulated by SIMDe (libsimde-dev)" OFF)
+  if(GATEDRCCB_EMULATE_AVX512)
+    find_path(GATEDRCCB_SIMDE_DIR simde/x86/avx512.h)
+    if(NOT GATEDRCCB_SIMDE_DIR)
+      message(FATAL_ERROR "GATEDRCCB_EMULATE_AVX512 needs SIMDe (Debian: apt-get install libsimde-dev)")
+    endif()
+    target_include_directories(gatedrccb_dev_flags SYSTEM BEFORE INTERFACE
+      "${PROJECT_SOURCE_DIR}/tests/emulation" "${GATEDRCCB_SIMDE_DIR}")
+    target_compile_definitions(gatedrccb_dev_flags INTERFACE
+      __AVX512F__ SIMDE_X86_AVX512F_NO_NATIVE EIGEN_DONT_VECTORIZE)
+  endif()
   # Tests and tools always run optimised, whatever the build type says (the suite must run in minutes).
   target_compile_options(gatedrccb_dev_flags INTERFACE $<$<NOT:$<CONFIG:Release,RelWithDebInfo>>:-O2>)
 endif()

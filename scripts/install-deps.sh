@@ -5,7 +5,7 @@
 set -euo pipefail
 
 pkgs=(build-essential cmake ninja-build pkg-config
-      libeigen3-dev doctest-dev libstb-dev libpng-dev libtiff-dev zlib1g-dev nlohmann-json3-dev libcli11-dev)
+      libeigen3-dev doctest-dev libsimde-dev libstb-dev libpng-dev libtiff-dev zlib1g-dev nlohmann-json3-dev libcli11-dev)
 if [ "${GATEDRCCB_WITH_TORCH:-0}" = 1 ]; then pkgs+=(python3-torch python3-numpy); fi
 
 missing=()

@@ -28,6 +28,8 @@ CONFIGS = {
     # name -> extra CMake arguments of that build (the default build is the project's: native, OpenMP on)
     "native": [],
     "portable": ["-DGATEDRCCB_NATIVE=OFF"],
+    # the fp32 AVX-512 kernels emulated by SIMDe, for a CPU without AVX-512 (CMakeLists.txt, GATEDRCCB_EMULATE_AVX512)
+    "avx512-emulated": ["-DGATEDRCCB_EMULATE_AVX512=ON"],
 }
 
 
@@ -199,6 +201,12 @@ def main():
     builds = Builds(scratch, suites, args.jobs, log)
     print(f"mutate: {len(muts)} mutations, suites {' '.join(sorted(suites))}; scratch {scratch} "
           f"({changed} files refreshed); log {log}", flush=True)
+
+    if "native" in {m.config for m in muts} and os.path.exists("/proc/cpuinfo"):
+        with open("/proc/cpuinfo") as f:
+            if " avx512f" not in f.read():
+                print("mutate: this CPU has no AVX-512, so the native build compiles no AVX-512 kernel: a mutation "
+                      "of one needs 'config = avx512-emulated'", flush=True)
 
     # The unmutated suites must build and pass first, or no kill means anything.
     for config in sorted({m.config for m in muts}):
