@@ -16,6 +16,8 @@
 
 #include <gatedrccb/core.hpp>
 
+#include "close.hpp"  // CHECK_CLOSE & co.: relative-tolerance checks (use them instead of a bare doctest::Approx)
+
 namespace gradcheck {
 
 using gatedrccb::Tensor;
@@ -147,6 +149,7 @@ inline TensorD uniform(const gatedrccb::Shape& s, uint64_t seed, double lo = -1,
 }  // namespace gradcheck
 
 // Asserts that `expr` throws gatedrccb::Error whose message contains every given fragment (op name, shapes, ...).
+// Fragments may be string literals or std::strings; a failure prints the message and the missing fragment as text.
 #define CHECK_GR_ERROR(expr, ...)                                                                     \
   do {                                                                                                \
     bool gr_thrown_ = false;                                                                          \
@@ -155,8 +158,10 @@ inline TensorD uniform(const gatedrccb::Shape& s, uint64_t seed, double lo = -1,
     } catch (const gatedrccb::Error& e_) {                                                            \
       gr_thrown_ = true;                                                                              \
       const std::string msg_ = e_.what();                                                             \
-      for (const char* frag_ : std::initializer_list<const char*>{__VA_ARGS__})                       \
-        CHECK_MESSAGE(msg_.find(frag_) != std::string::npos, "message '" << msg_ << "' lacks '" << frag_ << "'"); \
+      for (const std::string& frag_ : std::initializer_list<std::string>{__VA_ARGS__}) {              \
+        const bool message_contains_fragment_ = msg_.find(frag_) != std::string::npos;                \
+        CHECK_MESSAGE(message_contains_fragment_, "message '" << msg_ << "' lacks '" << frag_ << "'"); \
+      }                                                                                               \
     }                                                                                                 \
     CHECK_MESSAGE(gr_thrown_, #expr " did not throw gatedrccb::Error");                               \
   } while (0)

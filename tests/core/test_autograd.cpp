@@ -121,7 +121,7 @@ TEST_CASE("broadcast operands receive gradients summed over the broadcast dims")
   CHECK(b.grad().to_vector() == std::vector<double>{2.5, 3.5, 4.5});
   CHECK(a.grad().to_vector() == std::vector<double>{5, 10, 15, 5, 10, 15});
   // d/ds sum(a*b/s) = -sum(a*b)/s^2
-  CHECK(s.grad().item() == doctest::Approx(-(10 + 40 + 90 + 40 + 100 + 180) / 4.0));
+  CHECK_CLOSE(s.grad().item(), -(10 + 40 + 90 + 40 + 100 + 180) / 4.0, 1e-15);
 }
 
 TEST_CASE("anomaly mode names the op whose gradient is not finite") {
@@ -144,7 +144,7 @@ TEST_CASE("deep chains do not recurse: 100000 nodes backward fine") {
   for (int i = 0; i < 100000; ++i) y = y + 1e-5;
   y.backward();
   CHECK(x.grad().item() == 1.0);
-  CHECK(y.item() == doctest::Approx(2.0));
+  CHECK_CLOSE(y.item(), 2.0, 1e-10);  // 1e5 additions, each rounding by at most 2⁻⁵³·2: below 2.2e-11
 }
 
 TEST_CASE("a deep graph dropped without backward is freed without recursion") {

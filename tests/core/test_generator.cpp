@@ -69,9 +69,9 @@ TEST_CASE("uniform and normal moments are plausible; uniform stays in [lo, hi)")
   for (int i = 0; i < n; ++i) vz += (z[size_t(i)] - mz) * (z[size_t(i)] - mz);
   vz /= n;
   CHECK(outside == 0);
-  CHECK(mu == doctest::Approx(0.5).epsilon(0.01));  // mean of U(-2,3); sd of the mean ~0.003
+  CHECK_CLOSE_ABS(mu, 0.5, 0, 0.015);  // mean of U(-2,3); sd of the mean 1.44/√n = 0.0032: 4.7 σ
   CHECK(std::abs(mz) < 0.01);
-  CHECK(vz == doctest::Approx(1.0).epsilon(0.01));
+  CHECK_CLOSE_ABS(vz, 1.0, 0, 0.016);  // sd of the sample variance √(2/n) = 0.0032: 5 σ
 }
 
 TEST_CASE("randint is in range and covers it") {

@@ -143,9 +143,10 @@ TEST_CASE("Gated2Depth layout: split, normalised slices, LiDAR depth, and errors
   CHECK(f.gated.shape() == gr::Shape{3, h, w});
   CHECK(f.depth.shape() == gr::Shape{1, h, w});
   const auto g = f.gated.to_vector();
-  CHECK(g[0] == doctest::Approx(1.0));                   // 1100 clipped to 1023
-  CHECK(g[1] == doctest::Approx(40.0 / 1023));            // slice 0, pixel 1
-  CHECK(g[size_t(h * w + 2)] == doctest::Approx(180.0 / 1023));  // slice 1, pixel 2: 100 + 2·40
+  // Float results of one division (or a double formula rounded to float once): rtol 1.2e-7 = 2⁻²³.
+  CHECK_CLOSE(g[0], 1.0, 0);                   // 1100 clipped to 1023
+  CHECK_CLOSE(g[1], 40.0 / 1023, 1.2e-7);            // slice 0, pixel 1
+  CHECK_CLOSE(g[size_t(h * w + 2)], 180.0 / 1023, 1.2e-7);  // slice 1, pixel 2: 100 + 2·40
   CHECK(f.depth.to_vector()[7] == 12.5f);
   CHECK(f.depth.to_vector()[20] == 95.25f);
 
@@ -201,17 +202,17 @@ TEST_CASE("Gated Stereo layout: split lines, type8-10 slices, passive normalisat
   const gd::GatedStereoFrame fn = gd::read_gated_stereo_frame(l, night[0]);
   CHECK(fn.gated_left.shape() == gr::Shape{3, h, w});
   CHECK(fn.gated_right.shape() == gr::Shape{3, h, w});
-  CHECK(fn.gated_left.to_vector()[1] == doctest::Approx((80.0 + 50) / 1023));  // type8, pixel 1
-  CHECK(fn.gated_right.to_vector()[size_t(2 * h * w)] == doctest::Approx(100.0 / 1023));  // type10, pixel 0
+  CHECK_CLOSE(fn.gated_left.to_vector()[1], (80.0 + 50) / 1023, 1.2e-7);  // type8, pixel 1
+  CHECK_CLOSE(fn.gated_right.to_vector()[size_t(2 * h * w)], 100.0 / 1023, 1.2e-7);  // type10, pixel 0
   // night: type6, (DN - 87)/1023 · 0.40178904, clipped at 0 for DN = 60 and 110 (< 87)
-  CHECK(fn.passive_left.to_vector()[0] == doctest::Approx(0.0));
-  CHECK(fn.passive_left.to_vector()[2] == doctest::Approx((160.0 - 87) / 1023 * 0.40178904));
+  CHECK_CLOSE(fn.passive_left.to_vector()[0], 0.0, 0);
+  CHECK_CLOSE(fn.passive_left.to_vector()[2], (160.0 - 87) / 1023 * 0.40178904, 1.2e-7);
   CHECK(fn.lidar.to_vector()[4] == 150.5f);
 
   const auto day = gd::read_gated_stereo_split(l, "test_day");
   const gd::GatedStereoFrame fd = gd::read_gated_stereo_frame(l, day[0]);
   // day: type7 (70 + 50 i), factor 1.49722222
-  CHECK(fd.passive_right.to_vector()[3] == doctest::Approx((220.0 - 87) / 1023 * 1.49722222));
+  CHECK_CLOSE(fd.passive_right.to_vector()[3], (220.0 - 87) / 1023 * 1.49722222, 1.2e-7);
 
   // the recording info overrides the split name's daytime
   write_text(root + "/recording_info_gatedstereo.json", "{\"" + rec + "\": {\"daytime\": \"day\"}}");

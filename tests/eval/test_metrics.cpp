@@ -28,25 +28,26 @@ TEST_CASE("0-160 m: gt = 0 and gt > 160 excluded, prediction clipped to 0.1 m, e
   // counted: (10,12) (20,20) (5,0.1) (100,90) (40,60) (50,95); errors 2, 0, -4.9, -10, 20, 45
   CHECK(m.points == 6);
   CHECK(m.frames == 1);
-  CHECK(m.rmse == doctest::Approx(std::sqrt((4 + 0 + 24.01 + 100 + 400 + 2025) / 6.0)).epsilon(1e-6));
-  CHECK(m.mae == doctest::Approx(81.9 / 6).epsilon(1e-6));
-  CHECK(m.ard == doctest::Approx((0.2 + 0 + 0.98 + 0.1 + 0.5 + 0.9) / 6).epsilon(1e-6));
+  // Sums in double of exactly representable errors (the 0.1 m clip is applied in double): rtol 1e-14.
+  CHECK_CLOSE(m.rmse, std::sqrt((4 + 0 + 24.01 + 100 + 400 + 2025) / 6.0), 1e-14);
+  CHECK_CLOSE(m.mae, 81.9 / 6, 1e-14);
+  CHECK_CLOSE(m.ard, (0.2 + 0 + 0.98 + 0.1 + 0.5 + 0.9) / 6, 1e-14);
   // ratios 1.2, 1, 50, 1.11, 1.5, 1.9 against 1.25, 1.5625, 1.953125
-  CHECK(m.delta1 == doctest::Approx(50.0));
-  CHECK(m.delta2 == doctest::Approx(400.0 / 6));
-  CHECK(m.delta3 == doctest::Approx(500.0 / 6));
+  CHECK_CLOSE(m.delta1, 50.0, 1e-14);
+  CHECK_CLOSE(m.delta2, 400.0 / 6, 1e-14);
+  CHECK_CLOSE(m.delta3, 500.0 / 6, 1e-14);
 }
 
 TEST_CASE("100-220 m: the lower bound excludes near points, bounds are inclusive") {
   const ev::Metrics m = ev::depth_metrics(case_pred(), case_gt(), ev::range_accumulated_100_220());
   // counted: (170,100) and (100,90): errors -70, -10
   CHECK(m.points == 2);
-  CHECK(m.rmse == doctest::Approx(50.0));
-  CHECK(m.mae == doctest::Approx(40.0));
-  CHECK(m.ard == doctest::Approx((70.0 / 170 + 0.1) / 2));
-  CHECK(m.delta1 == doctest::Approx(50.0));
-  CHECK(m.delta2 == doctest::Approx(50.0));
-  CHECK(m.delta3 == doctest::Approx(100.0));
+  CHECK_CLOSE(m.rmse, 50.0, 1e-14);
+  CHECK_CLOSE(m.mae, 40.0, 1e-14);
+  CHECK_CLOSE(m.ard, (70.0 / 170 + 0.1) / 2, 1e-14);
+  CHECK_CLOSE(m.delta1, 50.0, 1e-14);
+  CHECK_CLOSE(m.delta2, 50.0, 1e-14);
+  CHECK_CLOSE(m.delta3, 100.0, 1e-14);
   // 0-220 counts all seven points with gt > 0
   CHECK(ev::depth_metrics(case_pred(), case_gt(), ev::range_accumulated_0_220()).points == 7);
 }
@@ -56,16 +57,16 @@ TEST_CASE("predictions above 250 m and +inf are clipped to 250 m; non-finite gt 
   TF pred = TF::from_vector({1, 3}, {1000, INFINITY, 5});
   const ev::Metrics m = ev::depth_metrics(pred, gt, ev::range_accumulated_0_220());
   CHECK(m.points == 2);
-  CHECK(m.mae == doctest::Approx(50.0));
-  CHECK(m.delta1 == doctest::Approx(0.0));  // 250 / 200 = 1.25 is not < 1.25
-  CHECK(m.delta2 == doctest::Approx(100.0));
+  CHECK_CLOSE(m.mae, 50.0, 1e-14);
+  CHECK_CLOSE(m.delta1, 0.0, 0);  // 250 / 200 = 1.25 is not < 1.25
+  CHECK_CLOSE(m.delta2, 100.0, 1e-14);
 }
 
 TEST_CASE("the 1.25 threshold is strict") {
   TF gt = TF::from_vector({1, 2}, {100, 100});
   TF pred = TF::from_vector({1, 2}, {125, 124});
   const ev::Metrics m = ev::depth_metrics(pred, gt, ev::range_sparse_0_160());
-  CHECK(m.delta1 == doctest::Approx(50.0));
+  CHECK_CLOSE(m.delta1, 50.0, 1e-14);
 }
 
 TEST_CASE("Gated2Depth protocol: 980x420 centre crop, both clipped to [3, 80] m") {
@@ -91,10 +92,10 @@ TEST_CASE("Gated2Depth protocol: 980x420 centre crop, both clipped to [3, 80] m"
   const ev::Metrics m = ev::depth_metrics(TF::from_vector({720, 1280}, p), TF::from_vector({1, 720, 1280}, g),
                                           ev::range_gated2depth());
   CHECK(m.points == 3);
-  CHECK(m.mae == doctest::Approx(40.0 / 3));
-  CHECK(m.rmse == doctest::Approx(std::sqrt(1000.0 / 3)));
-  CHECK(m.ard == doctest::Approx((0 + 10.0 / 80 + 30.0 / 50) / 3));
-  CHECK(m.delta1 == doctest::Approx(200.0 / 3));  // ratios 1, 80/70 = 1.14, 80/50 = 1.6
+  CHECK_CLOSE(m.mae, 40.0 / 3, 1e-14);
+  CHECK_CLOSE(m.rmse, std::sqrt(1000.0 / 3), 1e-14);
+  CHECK_CLOSE(m.ard, (0 + 10.0 / 80 + 30.0 / 50) / 3, 1e-14);
+  CHECK_CLOSE(m.delta1, 200.0 / 3, 1e-14);  // ratios 1, 80/70 = 1.14, 80/50 = 1.6
 }
 
 TEST_CASE("mean over frames, not over points; frames without points are skipped; day and night apart") {
@@ -115,13 +116,13 @@ TEST_CASE("mean over frames, not over points; frames without points are skipped;
   const ev::Metrics day = r.mean(0, false), night = r.mean(0, true);
   CHECK(day.frames == 2);
   CHECK(day.points == 4);
-  CHECK(day.mae == doctest::Approx(2.0));  // pooled would be 10/4 = 2.5
-  CHECK(day.rmse == doctest::Approx(2.0));
-  CHECK(day.ard == doctest::Approx(0.2));
+  CHECK_CLOSE(day.mae, 2.0, 1e-14);  // pooled would be 10/4 = 2.5
+  CHECK_CLOSE(day.rmse, 2.0, 1e-14);
+  CHECK_CLOSE(day.ard, 0.2, 1e-14);
   CHECK(night.frames == 1);
-  CHECK(night.mae == doctest::Approx(10.0));
-  CHECK(night.delta1 == doctest::Approx(0.0));
-  CHECK(night.delta2 == doctest::Approx(100.0));
+  CHECK_CLOSE(night.mae, 10.0, 1e-14);
+  CHECK_CLOSE(night.delta1, 0.0, 0);
+  CHECK_CLOSE(night.delta2, 100.0, 1e-14);
 
   const std::string md = ev::table1_markdown(r);
   CHECK(md.find("| | Method | Modality | Train | RMSE [m] | ARD | MAE [m] | δ1 [%] | δ2 [%] | δ3 [%] |") !=
@@ -141,7 +142,7 @@ TEST_CASE("mean over frames, not over points; frames without points are skipped;
   REQUIRE(j["summary"].size() == 1);
   CHECK(j["summary"][0]["ground_truth"] == "sparse");
   CHECK(j["summary"][0]["range"] == "0-160m");
-  CHECK(j["summary"][0]["day"]["mae_m"].get<double>() == doctest::Approx(2.0));
+  CHECK_CLOSE(j["summary"][0]["day"]["mae_m"].get<double>(), 2.0, 1e-14);
   CHECK(j["summary"][0]["night"]["frames"] == 1);
   REQUIRE(j["frames"].size() == 4);
   CHECK(j["frames"][2]["sparse/0-160m"].is_null());

@@ -38,19 +38,19 @@ TEST_CASE("backproject and project by hand, and their round trip") {
   CHECK(P.shape() == Shape{1, 3, 2, 3});
   auto p = P.to_vector();
   // Pixel (u=0, v=0): X = 2 (0-2)/100 = -0.04, Y = 2 (0-1)/50 = -0.04, Z = 2.
-  CHECK(p[0] == doctest::Approx(-0.04));
-  CHECK(p[6] == doctest::Approx(-0.04));
+  CHECK_CLOSE(p[0], -0.04, 1e-14);
+  CHECK_CLOSE(p[6], -0.04, 1e-14);
   CHECK(p[12] == 2.0);
   // Pixel (u=2, v=1), z = 4: X = 0, Y = 0, Z = 4.
-  CHECK(p[5] == doctest::Approx(0).scale(1));
-  CHECK(p[11] == doctest::Approx(0).scale(1));
+  CHECK_CLOSE_ABS(p[5], 0, 0, 1e-15);
+  CHECK_CLOSE_ABS(p[11], 0, 0, 1e-15);
   CHECK(p[17] == 4.0);
   TD uv = geo::project(P, K);
   auto q = uv.to_vector();
   for (int64_t v = 0; v < 2; ++v)
     for (int64_t u = 0; u < 3; ++u) {
-      CHECK(q[size_t(v * 3 + u)] == doctest::Approx(double(u)));
-      CHECK(q[size_t(6 + v * 3 + u)] == doctest::Approx(double(v)));
+      CHECK_CLOSE_ABS(q[size_t(v * 3 + u)], double(u), 1e-14, 1e-14);
+      CHECK_CLOSE_ABS(q[size_t(6 + v * 3 + u)], double(v), 1e-14, 1e-14);
     }
   // A point behind the camera is thrown far outside.
   TD behind = TD::from_vector({1, 3, 1, 1}, {1, 1, -1});
@@ -62,9 +62,9 @@ TEST_CASE("transform_points applies R p + t") {
   TD P = TD::from_vector({1, 3, 1, 2}, {1, 0, 0, 1, 0, 0});  // points (1,0,0) and (0,1,0)
   auto y = geo::transform_points(T, P).to_vector();
   auto t = T.to_vector();
-  CHECK(y[0] == doctest::Approx(t[3]));       // R (1,0,0) = (0,1,0): x = t_x
-  CHECK(y[2] == doctest::Approx(1 + t[7]));   // y = 1 + t_y
-  CHECK(y[1] == doctest::Approx(-1 + t[3]));  // R (0,1,0) = (-1,0,0)
+  CHECK_CLOSE_ABS(y[0], t[3], 1e-14, 1e-15);       // R (1,0,0) = (0,1,0): x = t_x
+  CHECK_CLOSE_ABS(y[2], 1 + t[7], 1e-14, 1e-15);   // y = 1 + t_y
+  CHECK_CLOSE_ABS(y[1], -1 + t[3], 1e-14, 1e-15);  // R (0,1,0) = (-1,0,0)
 }
 
 TEST_CASE("identity pose with equal intrinsics gives the identity grid (both align_corners)") {
@@ -108,8 +108,8 @@ TEST_CASE("a pure translation shifts the grid by f·b/z pixels (the stereo dispa
   TD pix_dst = geo::project(geo::backproject(depth, K), K);
   TD pix_src = geo::project(geo::transform_points(T, geo::backproject(depth, K)), K);
   auto d = pix_dst.to_vector(), s = pix_src.to_vector();
-  for (size_t i = 0; i < 24; ++i) CHECK(d[i] - s[i] == doctest::Approx(f * b / z));
-  for (size_t i = 24; i < 48; ++i) CHECK(d[i] - s[i] == doctest::Approx(0).scale(1));
+  for (size_t i = 0; i < 24; ++i) CHECK_CLOSE(d[i] - s[i], f * b / z, 1e-14);
+  for (size_t i = 24; i < 48; ++i) CHECK_CLOSE_ABS(d[i] - s[i], 0, 0, 1e-14);
 }
 
 TEST_CASE("warp_grid equals the composed chain; deterministic for 1 and 2 threads") {

@@ -50,12 +50,12 @@ TEST_CASE("pose_from_axis_angle matches hand-computed rotations") {
   const std::vector<double> expect1 = {1, 0, 0, -1, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
   auto p = P.to_vector();
   for (int i = 0; i < 16; ++i) {
-    CHECK(p[size_t(i)] == doctest::Approx(expect0[size_t(i)]).epsilon(1e-15));
+    CHECK_CLOSE_ABS(p[size_t(i)], expect0[size_t(i)], 1e-15, 1e-15);
     CHECK(p[size_t(16 + i)] == expect1[size_t(i)]);
   }
   // Float too.
   TF Pf = geo::pose_from_axis_angle(TF::from_vector({1, 3}, {M_PI, 0, 0}), TF::zeros({1, 3}));
-  CHECK(Pf.to_vector()[5] == doctest::Approx(-1.0f));
+  CHECK_CLOSE(Pf.to_vector()[5], -1.0f, 1.2e-7);
   CHECK_GR_ERROR(geo::pose_from_axis_angle(TD::zeros({2, 4}), TD::zeros({2, 3})), "pose_from_axis_angle:", "[2,4]");
   CHECK_GR_ERROR(geo::pose_from_axis_angle(TD::zeros({2, 3}), TD::zeros({3, 3})), "pose_from_axis_angle:", "[3,3]");
 }
@@ -70,7 +70,7 @@ TEST_CASE("se3_exp: rotation part is orthonormal; pure translation; screw motion
       for (int j = 0; j < 3; ++j) {
         double s = 0;
         for (int k = 0; k < 3; ++k) s += R[i * 4 + k] * R[j * 4 + k];
-        CHECK(s == doctest::Approx(i == j ? 1.0 : 0.0).epsilon(1e-13).scale(1));
+        CHECK_CLOSE_ABS(s, i == j ? 1.0 : 0.0, 1e-14, 1e-14);
       }
     CHECK(R[12] == 0.0);
     CHECK(R[15] == 1.0);
@@ -81,12 +81,12 @@ TEST_CASE("se3_exp: rotation part is orthonormal; pure translation; screw motion
   CHECK(e.to_vector()[7] == 2.0);
   // omega = (0,0,θ), upsilon = (0,0,h): a screw along z; t = (0,0,h) for any θ.
   TD s = geo::se3_exp(TD::from_vector({1, 6}, {0, 0, 1.0, 0, 0, 2}));
-  CHECK(s.to_vector()[3] == doctest::Approx(0).scale(1));
-  CHECK(s.to_vector()[11] == doctest::Approx(2));
+  CHECK_CLOSE_ABS(s.to_vector()[3], 0, 0, 1e-15);
+  CHECK_CLOSE(s.to_vector()[11], 2, 1e-15);
   // omega = (0,0,π/2), upsilon = (1,0,0): t = V u = (sinθ/θ, (1-cosθ)/θ, 0) = (2/π, 2/π, 0).
   TD q = geo::se3_exp(TD::from_vector({1, 6}, {0, 0, M_PI / 2, 1, 0, 0}));
-  CHECK(q.to_vector()[3] == doctest::Approx(2 / M_PI).epsilon(1e-14));
-  CHECK(q.to_vector()[7] == doctest::Approx(2 / M_PI).epsilon(1e-14));
+  CHECK_CLOSE(q.to_vector()[3], 2 / M_PI, 1e-14);
+  CHECK_CLOSE(q.to_vector()[7], 2 / M_PI, 1e-14);
   CHECK_GR_ERROR(geo::se3_exp(TD::zeros({6})), "se3_exp:", "[6]");
 }
 
@@ -119,8 +119,8 @@ TEST_CASE("near-zero angles: finite, accurate values and gradients") {
     // To second order (θ² = 2.25 a²): R01 = -A w_z + B w_x w_y = -0.5 a (1 - θ²/6) - 0.5 a²,
     // t_x = u_x + B (w × u)_x + C (w (w·u) - θ² u)_x = 1 - 2 a (1 - θ²/12) + (0.5 a² - 2.25 a²) / 6.
     const double th2 = 2.25 * a * a;
-    CHECK(p[1] == doctest::Approx(-0.5 * a * (1 - th2 / 6) - 0.5 * a * a).epsilon(1e-12).scale(1e-300));
-    CHECK(p[3] == doctest::Approx(1 - 2 * a * (1 - th2 / 12) - 1.75 * a * a / 6).epsilon(1e-14));
+    CHECK_CLOSE(p[1], -0.5 * a * (1 - th2 / 6) - 0.5 * a * a, 1e-12);
+    CHECK_CLOSE(p[3], 1 - 2 * a * (1 - th2 / 12) - 1.75 * a * a / 6, 1e-14);
     gr::sum(P * P).backward();
     for (double g : xi.grad().to_vector()) CHECK(std::isfinite(g));
     TD l = geo::se3_log(P.detach());
@@ -156,8 +156,8 @@ TEST_CASE("compose and inverse") {
   TD T1 = geo::se3_exp(TD::from_vector({1, 6}, {0, 0, M_PI / 2, 0, 0, 0}));  // rotate 90° about z
   TD T2 = geo::se3_exp(TD::from_vector({1, 6}, {0, 0, 0, 1, 0, 0}));         // translate +x
   auto c = geo::compose(T1, T2).to_vector();                                  // translate then rotate
-  CHECK(c[3] == doctest::Approx(0).scale(1));
-  CHECK(c[7] == doctest::Approx(1));
+  CHECK_CLOSE_ABS(c[3], 0, 0, 1e-15);
+  CHECK_CLOSE(c[7], 1, 1e-15);
   // Broadcast of a single pose.
   CHECK(geo::compose(T1, P).shape() == Shape{N, 4, 4});
   CHECK(max_abs_diff(geo::compose(I, geo::identity_pose<double>(1)), I) == 0);

@@ -38,18 +38,19 @@ TEST_CASE("defaults follow the measured samples of reference/gated.md §1.2 (RMS
       e += r * r;
     }
   const double rms = std::sqrt(e / 42.0);
-  CHECK(rms == doctest::Approx(kDefaultFitRmsDn).epsilon(0.01));
+  CHECK_CLOSE(rms, kDefaultFitRmsDn, 1e-5);  // the stored defaults give the documented 71.629 to its 5 digits
   CHECK(rms < 80.0);
-  // Hand-read points of the table: slice 0 at 3 m ≈ 2050 DN, slice 1 at 50 m ≈ 312 DN, slice 2 at 90 m ≈ 147 DN.
-  CHECK(gating_profile(c, 0, 3) / kDnToUnit == doctest::Approx(2049.9).epsilon(0.05));
-  CHECK(gating_profile(c, 1, 50) / kDnToUnit == doctest::Approx(312.0).epsilon(0.4));
-  CHECK(gating_profile(c, 2, 90) / kDnToUnit == doctest::Approx(147.3).epsilon(0.1));
+  // Hand-read points of the table: slice 0 at 3 m ≈ 2050 DN, slice 1 at 50 m ≈ 312 DN, slice 2 at 90 m ≈ 147 DN
+  // (loose on purpose: the fit passes near, not through, the measured samples).
+  CHECK_CLOSE(gating_profile(c, 0, 3) / kDnToUnit, 2049.9, 0.05);
+  CHECK_CLOSE(gating_profile(c, 1, 50) / kDnToUnit, 312.0, 0.4);
+  CHECK_CLOSE(gating_profile(c, 2, 90) / kDnToUnit, 147.3, 0.1);
 }
 
 TEST_CASE("the fitting routine reproduces the stored defaults") {
   const GatingFit f = fit_gating_defaults(PulseShape::rectangular);
   const GatingConfig d = GatingConfig::defaults();
-  CHECK(f.rms_dn_all == doctest::Approx(kDefaultFitRmsDn).epsilon(0.01));
+  CHECK_CLOSE(f.rms_dn_all, kDefaultFitRmsDn, 0.01);
   // The optimum is flat: a slice's delay trades against its gate and pulse widths with almost no change in the
   // error, and compiler flags (-O1 vs -O3 summation order) move the Nelder-Mead path to another point of that
   // valley (a delay 17 m away at the same 71.6 DN, with error moved between slices: slice 2 at 10.6 instead of
@@ -85,7 +86,7 @@ TEST_CASE("value ranges over 0–250 m: finite, >= 0, the last gate closes, fog 
   CHECK(gating_profile(c, 0, 300) == gating_profile(c, 0, 250));  // clamped
   GatingConfig fog = c;
   fog.sigma = 0.01;
-  CHECK(gating_profile(fog, 1, 50) == doctest::Approx(gating_profile(c, 1, 50) * std::exp(-1.0)));
+  CHECK_CLOSE(gating_profile(fog, 1, 50), gating_profile(c, 1, 50) * std::exp(-1.0), 1e-14);
   // Near range stays finite (z0 regulariser).
   CHECK(gating_profile(c, 0, 0.0) < 1e4);
 }
@@ -118,9 +119,9 @@ TEST_CASE("Chebyshev profiles evaluate the polynomial on metres, clamped to [0.1
   ch[0] = {1, 2, 0, 0, 0, 0, 0};  // 1 + 2z
   ch[1] = {0, 0, 1, 0, 0, 0, 0};  // T2 = 2z² − 1
   const GatingConfig c = GatingConfig::from_chebyshev(ch);
-  CHECK(gating_profile(c, 0, 10) / kDnToUnit == doctest::Approx(21));
-  CHECK(gating_profile(c, 1, 3) / kDnToUnit == doctest::Approx(17));
-  CHECK(gating_profile(c, 0, 150) / kDnToUnit == doctest::Approx(201));  // clamped at 100 m
+  CHECK_CLOSE(gating_profile(c, 0, 10) / kDnToUnit, 21, 1e-14);
+  CHECK_CLOSE(gating_profile(c, 1, 3) / kDnToUnit, 17, 1e-14);
+  CHECK_CLOSE(gating_profile(c, 0, 150) / kDnToUnit, 201, 1e-14);  // clamped at 100 m
 }
 
 TEST_CASE("gating_profiles / gated_image forward values") {
@@ -129,12 +130,12 @@ TEST_CASE("gating_profiles / gated_image forward values") {
   auto p = gating_profiles(z, c);
   CHECK(p.shape() == Shape{1, 3, 1, 3});
   auto v = p.to_vector();
-  CHECK(v[1 * 3 + 1] == doctest::Approx(gating_profile(c, 1, 50)));
+  CHECK_CLOSE(v[1 * 3 + 1], gating_profile(c, 1, 50), 1e-14);
   auto a = Tensor<double>::from_vector({1, 1, 1, 3}, {0.5, 0.2, 0.0});
   auto l = Tensor<double>::from_vector({1, 1, 1, 3}, {0.05, 0.1, 2.0});
   auto img = gated_image(z, a, l, c).to_vector();
-  CHECK(img[0] == doctest::Approx(std::min(1.0, 0.5 * gating_profile(c, 0, 10) + 0.05 + 87.0 / 1023)));
-  CHECK(img[1 * 3 + 1] == doctest::Approx(0.2 * gating_profile(c, 1, 50) + 0.1 + 70.0 / 1023));
+  CHECK_CLOSE(img[0], std::min(1.0, 0.5 * gating_profile(c, 0, 10) + 0.05 + 87.0 / 1023), 1e-14);
+  CHECK_CLOSE(img[1 * 3 + 1], 0.2 * gating_profile(c, 1, 50) + 0.1 + 70.0 / 1023, 1e-14);
   CHECK(img[2] == 1.0);  // saturation
 }
 
@@ -190,6 +191,7 @@ TEST_CASE("ratio_depth recovers the range of noise-free slices, whatever the alb
   RatioDepthOptions o;
   o.min_signal = 1e-4;
   const auto d = ratio_depth(sl, pl, {21.0, 108.0}, s, o).to_vector();
-  for (int64_t i = 0; i < n; ++i) CHECK(d[size_t(i)] == doctest::Approx(zs[size_t(i)]).epsilon(0.03));
+  // 0.5 %: the short passive capture is rounded to whole DN, which moves the ambient estimate (0.2 % at most here).
+  for (int64_t i = 0; i < n; ++i) CHECK_CLOSE(d[size_t(i)], zs[size_t(i)], 0.005);
   CHECK_GR_ERROR(ratio_depth(Tensor<float>::zeros({2, 1, 3}), pl, {21.0, 108.0}), "ratio_depth:", "[2,1,3]");
 }

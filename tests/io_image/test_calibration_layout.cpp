@@ -36,17 +36,19 @@ TEST_CASE("calibration JSON round trip: CameraInfo, extrinsics (quaternions norm
   io::save_calibration(p, c);
   const io::Calibration r = io::load_calibration(p);
   REQUIRE(r.cameras.size() == 2);
-  CHECK(r.cameras.at("gated_right").P[3] == doctest::Approx(-2401.082713 * 0.7635));
-  CHECK(r.cameras.at("gated_left").D[1] == doctest::Approx(-0.841031));
+  // JSON keeps every double exactly (nlohmann writes the shortest round-trip form): rtol 0 where a value only
+  // went through the file.
+  CHECK_CLOSE(r.cameras.at("gated_right").P[3], -2401.082713 * 0.7635, 0);
+  CHECK_CLOSE(r.cameras.at("gated_left").D[1], -0.841031, 0);
   CHECK(r.cameras.at("gated_left").frame_id == "bwv_cam_optical_left");
-  CHECK(r.extrinsics[0].q[3] == doctest::Approx(1.0));
+  CHECK_CLOSE(r.extrinsics[0].q[3], 1.0, 1e-15);
   CHECK(r.extrinsics[0].t[2] == 3.0);
   const auto g = data::gating_from_json(r.extra["gating"], p);
-  CHECK(g.slices[1].delay_m == doctest::Approx(imaging::GatingConfig::defaults().slices[1].delay_m));
-  CHECK(g.dark[1] == doctest::Approx(70.0 / 1023));
+  CHECK_CLOSE(g.slices[1].delay_m, imaging::GatingConfig::defaults().slices[1].delay_m, 0);
+  CHECK_CLOSE(g.dark[1], 70.0 / 1023, 0);
   // A lone ROS CameraInfo file (Gated Stereo layout).
   io::save_camera_info(p, c.cameras["gated_left"]);
-  CHECK(io::load_camera_info(p).K[2] == doctest::Approx(703.048393));
+  CHECK_CLOSE(io::load_camera_info(p).K[2], 703.048393, 0);
 }
 
 TEST_CASE("malformed calibration files throw naming the file and the field") {
@@ -91,10 +93,11 @@ TEST_CASE("own layout: a simulated frame round-trips through the files") {
 
   const data::OwnFrame r = data::read_frame(root, id);
   CHECK_FALSE(r.night);
-  CHECK(r.meta["ego_speed_mps"].get<double>() == doctest::Approx(f.speed));
+  CHECK_CLOSE(r.meta["ego_speed_mps"].get<double>(), f.speed, 0);
   const auto g = f.gated_left.to_vector(), rg = r.gated_left.to_vector();
   REQUIRE(g.size() == rg.size());
-  for (size_t i = 0; i < g.size(); ++i) CHECK(rg[i] == doctest::Approx(g[i] / 1023.0f));
+  // Integer DN through a 16-bit PNG, then divided by 1023 once in double and once in float: within a float rounding.
+  for (size_t i = 0; i < g.size(); ++i) CHECK_CLOSE(rg[i], g[i] / 1023.0f, 1.2e-7);
   CHECK(r.depth_left.to_vector() == f.depth_left.to_vector());
   CHECK(r.lidar_sparse.to_vector() == f.lidar_sparse.to_vector());
   CHECK(r.semantic_left.to_vector() == f.semantic_left.to_vector());

@@ -88,23 +88,24 @@ TEST_CASE("hand-computed gates and blends: zero weights give 1/2; a local bias o
   nn::AFF<double> aff(4, 2, AttentionNorm::None, false, g);
   zero_all(aff);
   auto z = aff(x, y).to_vector();
-  for (size_t i = 0; i < z.size(); ++i) CHECK(z[i] == doctest::Approx(0.5 * xv[i] + 0.5 * yv[i]).epsilon(1e-14));
+  // atol 1e-15: a blend of O(1) inputs can cancel to near 0, its rounding error stays at the inputs' scale.
+  for (size_t i = 0; i < z.size(); ++i) CHECK_CLOSE_ABS(z[i], 0.5 * xv[i] + 0.5 * yv[i], 1e-14, 1e-15);
   nn::AFF<double> aff2(4, 2, AttentionNorm::None, true, g);
   zero_all(aff2);
   auto z2 = aff2(x, y).to_vector();
-  for (size_t i = 0; i < z2.size(); ++i) CHECK(z2[i] == doctest::Approx(xv[i] + yv[i]).epsilon(1e-14));
+  for (size_t i = 0; i < z2.size(); ++i) CHECK_CLOSE_ABS(z2[i], xv[i] + yv[i], 1e-14, 1e-15);
   // local_att.3 is the last conv; its bias ln 3 makes L = ln 3 everywhere, g = 0 -> gate 3/4
   aff.local_att->at<nn::Conv2d<double>>(3)->bias.data()[2] = std::log(3.0);
   auto z3 = aff(x, y).to_vector();
   for (size_t i = 0; i < z3.size(); ++i) {
     const bool ch2 = (i / 6) == 2;
     const double a = ch2 ? 0.75 : 0.5;
-    CHECK(z3[i] == doctest::Approx(a * xv[i] + (1 - a) * yv[i]).epsilon(1e-14));
+    CHECK_CLOSE_ABS(z3[i], a * xv[i] + (1 - a) * yv[i], 1e-14, 1e-15);
   }
   nn::iAFF<double> ia(4, 2, AttentionNorm::None, g);
   zero_all(ia);
   auto z4 = ia(x, y).to_vector();
-  for (size_t i = 0; i < z4.size(); ++i) CHECK(z4[i] == doctest::Approx(0.5 * xv[i] + 0.5 * yv[i]).epsilon(1e-14));
+  for (size_t i = 0; i < z4.size(); ++i) CHECK_CLOSE_ABS(z4[i], 0.5 * xv[i] + 0.5 * yv[i], 1e-14, 1e-15);
 }
 
 TEST_CASE("the MSCAM gate equals sigmoid(L(x) + g(x)) composed from functional ops (eval-mode batch norm)") {
@@ -128,7 +129,7 @@ TEST_CASE("the MSCAM gate equals sigmoid(L(x) + g(x)) composed from functional o
   CHECK(got.shape() == x.shape());
   auto a = got.to_vector(), b = want.to_vector();
   for (size_t i = 0; i < a.size(); ++i) {
-    CHECK(a[i] == doctest::Approx(b[i]).epsilon(1e-13));
+    CHECK_CLOSE(a[i], b[i], 1e-13);
     CHECK(a[i] > 0.0);
     CHECK(a[i] < 1.0);
   }

@@ -128,11 +128,11 @@ TEST_CASE("BatchNorm2d: running stats and num_batches_tracked in training, runni
   bn.forward(x);
   bn.forward(TD::from_vector({2, 1, 1, 2}, {0, 0, 2, 2}));
   CHECK(bn.num_batches_tracked.item() == 2.0);
-  CHECK(bn.running_mean.item() == doctest::Approx(0.325).epsilon(1e-14));  // 0.9 * 0.25 + 0.1 * 1
-  CHECK(bn.running_var.item() == doctest::Approx(16.4 / 15).epsilon(1e-14));
+  CHECK_CLOSE(bn.running_mean.item(), 0.325, 1e-14);  // 0.9 * 0.25 + 0.1 * 1
+  CHECK_CLOSE(bn.running_var.item(), 16.4 / 15, 1e-14);
   bn.eval();
   auto y = bn.forward(TD::from_vector({1, 1, 1, 1}, {0.325 + std::sqrt(16.4 / 15 + 1e-5)}));
-  CHECK(y.item() == doctest::Approx(1.0).epsilon(1e-12));
+  CHECK_CLOSE(y.item(), 1.0, 1e-12);
   CHECK(bn.num_batches_tracked.item() == 2.0);
   bn.train();
   CHECK_GR_ERROR(bn.forward(TD::ones({1, 1, 1, 1})), "batch_norm:", "more than 1 value per channel");
@@ -142,7 +142,7 @@ TEST_CASE("BatchNorm2d: running stats and num_batches_tracked in training, runni
   nn::BatchNorm2d<double> nb(1, 0.0, 0.1, false, false);
   nb.eval();
   auto z = nb.forward(TD::from_vector({1, 1, 1, 2}, {1, 3}));
-  CHECK(z.to_vector()[0] == doctest::Approx(-1.0));
+  CHECK_CLOSE(z.to_vector()[0], -1.0, 1e-14);
 }
 
 TEST_CASE("layers compute what their functional op computes") {

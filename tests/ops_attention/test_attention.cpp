@@ -56,7 +56,7 @@ TEST_CASE("sdpa: hand-computed weights") {
   check_close(gr::scaled_dot_product_attention(q, k, v), TD::from_vector({1, 1, 1, 2}, {3, 5}), 1e-14);
   // S = 1: the output is v whatever q is
   auto y = gr::scaled_dot_product_attention(uniform({2, 3, 2}, 1), uniform({2, 1, 2}, 2), TD::ones({2, 1, 4}) * 2.0);
-  for (double e : y.to_vector()) CHECK(e == doctest::Approx(2.0).epsilon(1e-15));
+  for (double e : y.to_vector()) CHECK_CLOSE(e, 2.0, 1e-15);
 }
 
 TEST_CASE("sdpa agrees with the composed softmax(q kᵀ/√E) v, values and gradients") {
@@ -89,11 +89,11 @@ TEST_CASE("linear_attention: hand-computed case") {
   auto k = TD::from_vector({1, 2, 1, 1}, {0, -std::log(2.0)});
   auto v = TD::from_vector({1, 2, 1, 1}, {3, 6});
   auto y = gr::linear_attention(q, k, v);
-  CHECK(y.item() == doctest::Approx(6.0 / (1.5 + 1e-6)).epsilon(1e-14));
+  CHECK_CLOSE(y.item(), 6.0 / (1.5 + 1e-6), 1e-14);
   // positive inputs take the t + 1 branch: q = 1 -> φ = 2; k = 1 -> φ = 2, S = 1: out = 2*2*v / (2*2 + 1e-6)
   auto y2 = gr::linear_attention(TD::from_vector({1, 1, 1, 1}, {1}), TD::from_vector({1, 1, 1, 1}, {1}),
                                  TD::from_vector({1, 1, 1, 1}, {5}));
-  CHECK(y2.item() == doctest::Approx(20.0 / (4 + 1e-6)).epsilon(1e-14));
+  CHECK_CLOSE(y2.item(), 20.0 / (4 + 1e-6), 1e-14);
 }
 
 TEST_CASE("linear_attention agrees with LoFTR's formula composed from basic ops, values and gradients") {

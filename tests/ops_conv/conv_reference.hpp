@@ -8,6 +8,8 @@
 
 #include <gatedrccb/core.hpp>
 
+#include "close.hpp"
+
 namespace {
 
 using RefTensor = gatedrccb::Tensor<double>;
@@ -31,10 +33,11 @@ struct WinoCase {
   gatedrccb::Int2 padding;
 };
 
-// Every element of got within relative eps of the double reference.
+// Every element of got within eps of the double reference: |got - ref| <= eps + eps·|ref|. The absolute part is
+// the outputs' scale (the inputs are O(1) and fp32 rounding is absolute in the sum's terms, so an output that
+// cancels to near 0 keeps an O(eps) error); reports the worst element.
 inline void check_close(const std::vector<float>& got, const std::vector<double>& ref, double eps) {
-  REQUIRE(got.size() == ref.size());
-  for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(eps));
+  REQUIRE_ALL_CLOSE(got, ref, eps, eps);
 }
 
 struct Opt {

@@ -92,7 +92,7 @@ TEST_CASE("conv2d: forward matches the naive definition for every option") {
       TD y = gatedrccb::detail::conv2d_impl(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, path);
       REQUIRE(y.shape() == ref.shape());
       auto yv = y.to_vector(), rv = ref.to_vector();
-      for (size_t i = 0; i < yv.size(); ++i) REQUIRE(yv[i] == doctest::Approx(rv[i]).epsilon(1e-12));
+      REQUIRE_ALL_CLOSE(yv, rv, 1e-12, 1e-12);
     }
   }
 }
@@ -283,14 +283,12 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
     }
     gatedrccb::detail::conv_avx512_enabled() = true;
     auto rv = ref.to_vector();
-    // fp32 rounding grows like the square root of the sum's length: the tolerance too, past K = 256.
+    // fp32 rounding grows like the square root of the sum's length: the tolerance too, past K = 256. atol = rtol:
+    // the outputs' O(1) scale (see check_close in conv_reference.hpp).
     const double K = double(c.w[1] * c.w[2] * c.w[3]), grow = std::max(1.0, std::sqrt(K / 256.0));
-    for (int simd = 0; simd < 2; ++simd)
-      for (size_t i = 0; i < rv.size(); ++i)
-        REQUIRE(res[simd][0][i] == doctest::Approx(rv[i]).epsilon(1e-5 * grow));
+    for (int simd = 0; simd < 2; ++simd) REQUIRE_ALL_CLOSE(res[simd][0], rv, 1e-5 * grow, 1e-5 * grow);
     for (size_t k = 1; k < 3; ++k) {
-      REQUIRE(res[0][k].size() == res[1][k].size());
-      for (size_t i = 0; i < res[0][k].size(); ++i) REQUIRE(res[1][k][i] == doctest::Approx(res[0][k][i]).epsilon(1e-4));
+      REQUIRE_ALL_CLOSE(res[1][k], res[0][k], 1e-4, 1e-4);
     }
   }
 }
@@ -313,8 +311,7 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
       y.backward(gy);
       auto ref = naive_weight_grad(to_double(x), to_double(gy), {4, 5, 3, 3}, {1, 1, 1, 1});
       auto got = w.grad().to_vector();
-      REQUIRE(got.size() == ref.size());
-      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[i] == doctest::Approx(ref[i]).epsilon(1e-4));
+      REQUIRE_ALL_CLOSE(got, ref, 1e-4, 1e-4);
     }
   }
   gatedrccb::detail::conv_avx512_enabled() = true;
@@ -363,8 +360,7 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
         y.backward(to_float(gyd));
         got[nt - 1] = w.grad().to_vector();
       }
-      REQUIRE(got[0].size() == ref.size());
-      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[0][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+      REQUIRE_ALL_CLOSE(got[0], ref, 1e-5, 1e-5);
       CHECK(got[0] == got[1]);
     }
   }
@@ -403,7 +399,7 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
         got[local] = y.to_vector();
       }
       CHECK(got[0] == got[1]);
-      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[1][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+      REQUIRE_ALL_CLOSE(got[1], ref, 1e-5, 1e-5);
     }
   }
   d::conv_local_copy_floats() = 0;
@@ -446,7 +442,7 @@ TEST_CASE("conv2d: the pointwise forward reads x in place, bitwise the phase cop
         got[inplace] = y.to_vector();
       }
       CHECK(got[0] == got[1]);
-      for (size_t i = 0; i < ref.size(); ++i) REQUIRE(got[1][i] == doctest::Approx(ref[i]).epsilon(1e-5));
+      REQUIRE_ALL_CLOSE(got[1], ref, 1e-5, 1e-5);
     }
   }
   d::conv_local_copy_floats() = 0;

@@ -39,7 +39,7 @@ TEST_CASE("conv2d Winograd: the F(4, 5) matrices compute the 5-tap correlation e
     double y = 0, ref = 0;
     for (int x = 0; x < 8; ++x) y += double(S::AT[j][x]) * m[x];
     for (int t = 0; t < 5; ++t) ref += gg[size_t(t)] * dd[size_t(j + t)];
-    CHECK(y == doctest::Approx(ref).epsilon(1e-12));
+    CHECK_CLOSE_ABS(y, ref, 1e-12, 1e-12);
   }
 }
 
@@ -146,7 +146,7 @@ TEST_CASE("conv2d Winograd: the knob switches to the direct kernel, which agrees
   const auto a = yw.to_vector(), e = yd.to_vector();
   bool differ = false;
   for (size_t i = 0; i < a.size(); ++i) {
-    REQUIRE(a[i] == doctest::Approx(e[i]).epsilon(1e-5));
+    REQUIRE_CLOSE_ABS(a[i], e[i], 1e-5, 1e-5);
     differ = differ || a[i] != e[i];
   }
   CHECK(differ);  // two different summation orders: the knob really changed the kernel

@@ -25,7 +25,7 @@ TEST_CASE("CREStereo §8: a constant flow c comes out as f·c inside and is pull
         if (border)
           CHECK(O.at(0, c, y, x) < 6.0 - 1e-6);
         else
-          CHECK(O.at(0, c, y, x) == doctest::Approx(6.0).epsilon(1e-14));
+          CHECK_CLOSE(O.at(0, c, y, x), 6.0, 1e-14);
         CHECK(O.at(0, c, y, x) > 0);
       }
 }

@@ -237,7 +237,7 @@ TEST_CASE("CREStereo §2: channel g·K + k, candidate k = (dy + rows/2)·cols + 
     for (int64_t k = 0; k < 9; ++k) {
       const int64_t dy = k / 3 - 1, dx = k % 3 - 1;
       const double group_mean = g == 0 ? 1.5 : 3.5;  // channels {0,1} -> (1+2)/2, {2,3} -> (3+4)/2
-      CHECK(O.at(0, g * 9 + k, y, x) == doctest::Approx(group_mean * std::pow(10.0, x + dx) + 1000.0 * (y + dy)));
+      CHECK_CLOSE(O.at(0, g * 9 + k, y, x), group_mean * std::pow(10.0, x + dx) + 1000.0 * (y + dy), 1e-14);
     }
 }
 

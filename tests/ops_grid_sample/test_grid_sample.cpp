@@ -120,7 +120,7 @@ TEST_CASE("grid_sample forward over several position blocks agrees with a per-pi
                 ref = at(y0, x0) * (1 - ax) * (1 - ay) + at(y0, x0 + 1) * ax * (1 - ay) + at(y0 + 1, x0) * (1 - ax) * ay +
                       at(y0 + 1, x0 + 1) * ax * ay;
               }
-              REQUIRE(y[size_t((n * C + c) * Ho * Wo + i)] == doctest::Approx(ref).epsilon(1e-12));
+              REQUIRE_CLOSE_ABS(y[size_t((n * C + c) * Ho * Wo + i)], ref, 1e-12, 1e-14);  // atol: O(1) inputs
             }
       }
 }

@@ -30,9 +30,10 @@ std::vector<double> naive_bmm(const std::vector<double>& a, const std::vector<do
   return c;
 }
 
-void check_close(const std::vector<double>& got, const std::vector<double>& want, double tol = 1e-12) {
-  REQUIRE(got.size() == want.size());
-  for (size_t i = 0; i < got.size(); ++i) CHECK(got[i] == doctest::Approx(want[i]).epsilon(tol));
+// Inputs are O(1) and k <= 5: atol 1e-15 covers an element that cancels to near 0.
+void check_close(const std::vector<double>& got, const std::vector<double>& want, double rtol = 1e-12,
+                 double atol = 1e-15) {
+  CHECK_ALL_CLOSE(got, want, rtol, atol);
 }
 
 }  // namespace

@@ -36,19 +36,19 @@ TEST_CASE("batch_norm running statistics after several steps match PyTorch's upd
   auto rm = TD::zeros({1}), rv = TD::ones({1});
   // step 1: mean 2.5, unbiased var 5/3 -> rm 0.25, rv 0.9 + 1/6 = 16/15
   gatedrccb::batch_norm(TD::from_vector({2, 1, 2}, {1, 2, 3, 4}), rm, rv, TD(), TD(), true, 0.1, 1e-5);
-  CHECK(rm.item() == doctest::Approx(0.25).epsilon(1e-14));
-  CHECK(rv.item() == doctest::Approx(16.0 / 15).epsilon(1e-14));
+  CHECK_CLOSE(rm.item(), 0.25, 1e-14);
+  CHECK_CLOSE(rv.item(), 16.0 / 15, 1e-14);
   // step 2: mean 1, unbiased var 4/3 -> rm 0.325, rv 14.4/15 + 2/15 = 16.4/15
   gatedrccb::batch_norm(TD::from_vector({2, 1, 2}, {0, 0, 2, 2}), rm, rv, TD(), TD(), true, 0.1, 1e-5);
-  CHECK(rm.item() == doctest::Approx(0.325).epsilon(1e-14));
-  CHECK(rv.item() == doctest::Approx(16.4 / 15).epsilon(1e-14));
+  CHECK_CLOSE(rm.item(), 0.325, 1e-14);
+  CHECK_CLOSE(rv.item(), 16.4 / 15, 1e-14);
   // step 3: constant 5, var 0, momentum 0.5 -> rm 0.1625 + 2.5 = 2.6625, rv 8.2/15
   gatedrccb::batch_norm(TD::from_vector({2, 1, 2}, {5, 5, 5, 5}), rm, rv, TD(), TD(), true, 0.5, 1e-5);
-  CHECK(rm.item() == doctest::Approx(2.6625).epsilon(1e-14));
-  CHECK(rv.item() == doctest::Approx(8.2 / 15).epsilon(1e-14));
+  CHECK_CLOSE(rm.item(), 2.6625, 1e-14);
+  CHECK_CLOSE(rv.item(), 8.2 / 15, 1e-14);
   // eval leaves them alone
   gatedrccb::batch_norm(TD::from_vector({2, 1, 2}, {9, 9, 9, 7}), rm, rv, TD(), TD(), false);
-  CHECK(rm.item() == doctest::Approx(2.6625).epsilon(1e-14));
+  CHECK_CLOSE(rm.item(), 2.6625, 1e-14);
 }
 
 TEST_CASE("batch_norm running stats per channel in float, 4-D input") {
@@ -56,10 +56,10 @@ TEST_CASE("batch_norm running stats per channel in float, 4-D input") {
   auto x = TF::from_vector({1, 2, 2, 2}, {0, 1, 2, 3, 10, 10, 10, 10});
   auto rm = TF::from_vector({2}, {1, 1}), rv = TF::from_vector({2}, {2, 2});
   gatedrccb::batch_norm(x, rm, rv, TF(), TF(), true, 0.2f, 1e-5f);
-  CHECK(rm.to_vector()[0] == doctest::Approx(0.8 * 1 + 0.2 * 1.5).epsilon(1e-6));
-  CHECK(rm.to_vector()[1] == doctest::Approx(0.8 * 1 + 0.2 * 10).epsilon(1e-6));
-  CHECK(rv.to_vector()[0] == doctest::Approx(0.8 * 2 + 0.2 * 5.0 / 3).epsilon(1e-6));
-  CHECK(rv.to_vector()[1] == doctest::Approx(1.6).epsilon(1e-6));
+  CHECK_CLOSE(rm.to_vector()[0], 0.8 * 1 + 0.2 * 1.5, 1e-6);
+  CHECK_CLOSE(rm.to_vector()[1], 0.8 * 1 + 0.2 * 10, 1e-6);
+  CHECK_CLOSE(rv.to_vector()[0], 0.8 * 2 + 0.2 * 5.0 / 3, 1e-6);
+  CHECK_CLOSE(rv.to_vector()[1], 1.6, 1e-6);
 }
 
 TEST_CASE("batch_norm eval normalises with the running statistics") {
@@ -146,7 +146,7 @@ TEST_CASE("large planes: chunked statistics agree with a plain double reference,
     const double rstd = 1 / std::sqrt(q / double(2 * S));
     for (int64_t i : {int64_t(0), S - 1, int64_t(8192), S / 2}) {
       const size_t at = size_t((1 * 2 + c) * S + i);
-      CHECK(y[at] == doctest::Approx((xv[at] - mean) * rstd).epsilon(1e-4));
+      CHECK_CLOSE_ABS(y[at], (xv[at] - mean) * rstd, 1e-4, 1e-4);
     }
   }
 }

@@ -15,8 +15,7 @@ using TF = gatedrccb::Tensor<float>;
 
 namespace {
 void check_close(const std::vector<float>& a, const std::vector<float>& b) {
-  REQUIRE(a.size() == b.size());
-  for (size_t i = 0; i < a.size(); ++i) CHECK(a[i] == doctest::Approx(b[i]).epsilon(1e-6));
+  CHECK_ALL_CLOSE(a, b, 1e-6, 1e-7);  // atol: some expected values are 0
 }
 }  // namespace
 

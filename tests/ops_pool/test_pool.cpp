@@ -18,8 +18,7 @@ using TF = gatedrccb::Tensor<float>;
 namespace {
 TF img3() { return TF::from_vector({1, 1, 3, 3}, {1, 2, 3, 4, 5, 6, 7, 8, 9}); }
 void check_close(const std::vector<float>& a, const std::vector<float>& b) {
-  REQUIRE(a.size() == b.size());
-  for (size_t i = 0; i < a.size(); ++i) CHECK(a[i] == doctest::Approx(b[i]).epsilon(1e-6));
+  CHECK_ALL_CLOSE(a, b, 1e-6, 1e-7);  // atol: some expected values are 0
 }
 }  // namespace
 

@@ -120,9 +120,9 @@ TEST_CASE("amax splits the gradient evenly among ties") {
   y.requires_grad_(true);
   gr::amax(y).backward();
   auto g = y.grad().to_vector();
-  CHECK(g[0] == doctest::Approx(1.0 / 3));
+  CHECK_CLOSE(g[0], 1.0 / 3, 1e-15);
   CHECK(g[1] == 0.0);
-  CHECK(g[3] == doctest::Approx(1.0 / 3));
+  CHECK_CLOSE(g[3], 1.0 / 3, 1e-15);
 }
 
 TEST_CASE("norm's gradient is zero at zero (PyTorch)") {
@@ -176,7 +176,7 @@ TEST_CASE("the fast reduction kernel agrees with reduce_dims on every dim patter
     TD b = gr::detail::reduce_dims_fast(x, red, 0.0, plus, plus, fin);
     REQUIRE(a.shape() == b.shape());
     auto va = a.to_vector(), vb = b.to_vector();
-    for (size_t i = 0; i < va.size(); ++i) CHECK(vb[i] == doctest::Approx(va[i]).epsilon(1e-13));
+    CHECK_ALL_CLOSE(vb, va, 1e-13, 1e-14);  // atol: a sum of O(1) terms may cancel to near 0 (another order)
     auto pick = [](double m, double v) { return v > m ? v : m; };
     TD c = gr::detail::reduce_dims(x, red, -1e300, pick, fin);
     TD e = gr::detail::reduce_dims_fast(x, red, -1e300, pick, pick, fin);

@@ -81,10 +81,10 @@ struct AdamRef {  // torch.optim.Adam / AdamW, written out
 const std::vector<double> p0 = {1.5, -0.25, 0.0, 3.0, -2.0};
 
 template <class T>
-void check_close(const Tensor<T>& p, const std::vector<double>& ref, double rtol) {
+void check_close(const Tensor<T>& p, const std::vector<double>& ref, double rtol, double atol) {
   auto v = p.to_vector();
   REQUIRE(v.size() == ref.size());
-  for (size_t i = 0; i < v.size(); ++i) CHECK(double(v[i]) == doctest::Approx(ref[i]).epsilon(rtol));
+  for (size_t i = 0; i < v.size(); ++i) CHECK_CLOSE_ABS(double(v[i]), ref[i], rtol, atol);
 }
 
 template <class T>
@@ -102,8 +102,8 @@ TEST_CASE("SGD: plain steps by hand") {
   CHECK(p.to_vector() == std::vector<double>{0.8, -1.9});
   p.set_grad(Tensor<double>::from_vector({2}, {0.5, 0.0}));
   opt.step();
-  CHECK(p.to_vector()[0] == doctest::Approx(0.75).epsilon(1e-15));
-  CHECK(p.to_vector()[1] == doctest::Approx(-1.9).epsilon(1e-15));
+  CHECK_CLOSE(p.to_vector()[0], 0.75, 1e-15);
+  CHECK_CLOSE(p.to_vector()[1], -1.9, 1e-15);
 }
 
 TEST_CASE("SGD: momentum by hand (first step copies the gradient into the buffer)") {
@@ -111,14 +111,14 @@ TEST_CASE("SGD: momentum by hand (first step copies the gradient into the buffer
   optim::SGD<double> opt({p}, optim::SGDOptions(0.1).momentum(0.9).dampening(0.5));
   p.set_grad(Tensor<double>::from_vector({1}, {1.0}));
   opt.step();  // b = 1 (no dampening on the first step), p = 1 - 0.1 = 0.9
-  CHECK(p.item() == doctest::Approx(0.9));
+  CHECK_CLOSE(p.item(), 0.9, 1e-14);
   opt.step();  // b = 0.9*1 + 0.5*1 = 1.4, p = 0.9 - 0.14 = 0.76
-  CHECK(p.item() == doctest::Approx(0.76));
+  CHECK_CLOSE(p.item(), 0.76, 1e-14);
   opt.step();  // b = 0.9*1.4 + 0.5 = 1.76, p = 0.76 - 0.176 = 0.584
-  CHECK(p.item() == doctest::Approx(0.584));
+  CHECK_CLOSE(p.item(), 0.584, 1e-14);
   auto st = opt.state_dict();
   REQUIRE(st.tensor("state.0.momentum_buffer"));
-  CHECK(st.tensor("state.0.momentum_buffer")->item() == doctest::Approx(1.76));
+  CHECK_CLOSE(st.tensor("state.0.momentum_buffer")->item(), 1.76, 1e-14);
 }
 
 TEST_CASE("SGD: nesterov by hand") {
@@ -126,9 +126,9 @@ TEST_CASE("SGD: nesterov by hand") {
   optim::SGD<double> opt({p}, optim::SGDOptions(0.1).momentum(0.5).nesterov(true));
   p.set_grad(Tensor<double>::from_vector({1}, {2.0}));
   opt.step();  // b = 2, d = 2 + 0.5*2 = 3, p = 0.7
-  CHECK(p.item() == doctest::Approx(0.7));
+  CHECK_CLOSE(p.item(), 0.7, 1e-14);
   opt.step();  // b = 0.5*2 + 2 = 3, d = 2 + 1.5 = 3.5, p = 0.35
-  CHECK(p.item() == doctest::Approx(0.35));
+  CHECK_CLOSE(p.item(), 0.35, 1e-14);
 }
 
 TEST_CASE("SGD: every option over several steps against the written-out recurrence") {
@@ -155,8 +155,8 @@ TEST_CASE("SGD: every option over several steps against the written-out recurren
       of.step();
       ref.step(s);
     }
-    check_close(pd, ref.p, 1e-13);
-    check_close(pf, ref.p, 2e-5);
+    check_close(pd, ref.p, 1e-13, 1e-15);
+    check_close(pf, ref.p, 2e-5, 2e-7);  // atol: a float ulp at the parameters' scale (~2), for an element near 0
   }
 }
 
@@ -167,9 +167,9 @@ TEST_CASE("Adam: the first step moves every element by lr in the gradient's dire
   p.set_grad(Tensor<double>::from_vector({3}, {4.0, -0.001, 1e-12}));
   opt.step();
   auto v = p.to_vector();
-  CHECK(v[0] == doctest::Approx(1.0 - 0.01 * 4.0 / (4.0 + 1e-8)).epsilon(1e-14));
-  CHECK(v[1] == doctest::Approx(-1.0 + 0.01 * 0.001 / (0.001 + 1e-8)).epsilon(1e-14));
-  CHECK(v[2] == doctest::Approx(0.5 - 0.01 * 1e-12 / (1e-12 + 1e-8)).epsilon(1e-14));
+  CHECK_CLOSE(v[0], 1.0 - 0.01 * 4.0 / (4.0 + 1e-8), 1e-14);
+  CHECK_CLOSE(v[1], -1.0 + 0.01 * 0.001 / (0.001 + 1e-8), 1e-14);
+  CHECK_CLOSE(v[2], 0.5 - 0.01 * 1e-12 / (1e-12 + 1e-8), 1e-14);
   CHECK(opt.step_count(0) == 1);
 }
 
@@ -206,8 +206,8 @@ TEST_CASE("Adam and AdamW: every option over several steps against the written-o
       of->step();
       ref.step(s);
     }
-    check_close(pd, ref.p, 1e-12);
-    check_close(pf, ref.p, 2e-5);
+    check_close(pd, ref.p, 1e-12, 1e-15);
+    check_close(pf, ref.p, 2e-5, 2e-7);
   }
 }
 
@@ -224,7 +224,7 @@ TEST_CASE("AdamW defaults: weight decay 1e-2 decoupled from the gradient") {
   optim::AdamW<double> opt({p}, optim::AdamWOptions(0.1));
   p.set_grad(Tensor<double>::zeros({1}));
   opt.step();
-  CHECK(p.item() == doctest::Approx(2.0 * (1 - 0.1 * 1e-2)).epsilon(1e-15));
+  CHECK_CLOSE(p.item(), 2.0 * (1 - 0.1 * 1e-2), 1e-15);
 }
 
 TEST_CASE("optimizers skip parameters without a gradient; zero_grad") {
@@ -253,8 +253,9 @@ TEST_CASE("optimizers learn through autograd: minimise sum((p - 3)^2)") {
     loss.backward(Tensor<double>::ones({2}));
     opt.step();
   }
-  CHECK(p.to_vector()[0] == doctest::Approx(3.0).epsilon(1e-6));
-  CHECK(p.to_vector()[1] == doctest::Approx(3.0).epsilon(1e-6));
+  // The error shrinks by |λ| = √0.5 per step (λ² − 1.3λ + 0.5 = 0): after 100 steps it is below 1e-14.
+  CHECK_CLOSE(p.to_vector()[0], 3.0, 1e-12);
+  CHECK_CLOSE(p.to_vector()[1], 3.0, 1e-12);
 }
 
 TEST_CASE("state_dict round trip continues bit for bit") {

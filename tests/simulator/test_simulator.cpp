@@ -55,14 +55,14 @@ TEST_CASE("depth of the ground plane and of a wall at known pixels") {
       const double yw = cam.pos.y - (double(y) - cam.cy) / cam.fy * 40.0;  // height where the ray meets z = 40
       const double xw = (double(x) - cam.cx) / cam.fx * 40.0;
       if (yw > 0.01 && yw < 5.99 && std::abs(xw) < 2.99) {
-        CHECK(d == doctest::Approx(40.0).epsilon(1e-9));
+        CHECK_CLOSE(d, 40.0, 0);  // 40 m is exact in float
         CHECK(cl.data()[y * W + x] == float(int(SemanticClass::building)));
         ++checked_wall;
       } else if (double(y) > cam.cy + 1 && yw < -0.01) {
         // Ground: z = h·f_y / (v − c_y).
         const double z = cam.pos.y * cam.fy / (double(y) - cam.cy);
         if (z < 39.5) {
-          CHECK(d == doctest::Approx(z).epsilon(1e-6));
+          CHECK_CLOSE(d, z, 1.2e-7);  // the depth is a double rounded to float once: 2⁻²³
           ++checked_ground;
         }
       }
@@ -92,7 +92,8 @@ TEST_CASE("noise-free gated values follow I = clip(alpha*C_k(z) + Lambda + D_k) 
     const double want = std::round(std::min(1.0, alpha * gating_profile(g, k, z) + g.dark[size_t(k)]) * 1023.0);
     CHECK(std::abs(sl.data()[k * HW + px] - want) <= 1.0);
   }
-  CHECK(pa.data()[px] == doctest::Approx(87.0).epsilon(0.02));  // passive: dark level only
+  // Passive: the dark level only. DN are integers and the noise is off, so exactly 87 (the old ±2 % was ±1.7 DN).
+  CHECK_CLOSE(pa.data()[px], 87.0, 0);
 }
 
 TEST_CASE("left/right ground-truth depth agree through the disparity d = f b / z") {
@@ -185,7 +186,7 @@ TEST_CASE("the RCCB time offset moves the RCCB view by v*t") {
     return -1.0;
   };
   const Vec3 shift = rccb_capture_shift(s);
-  CHECK(shift.z == doctest::Approx(0.6));
+  CHECK_CLOSE(shift.z, 0.6, 1e-14);
   const double u0 = left_edge({}), u1 = left_edge(shift);
   CHECK(std::abs(u0 - (cam.fx * 1.5 / 10.0 + cam.cx)) <= 1.0);
   CHECK(std::abs(u1 - (cam.fx * 1.5 / (10.0 - 0.6) + cam.cx)) <= 1.0);
@@ -206,7 +207,7 @@ TEST_CASE("over a batch of seeds every class appears and each class has the dept
     for (const Primitive& p : s.prims)
       for (int32_t o : s.cargo_objects)
         if (p.object == o) {
-          CHECK(p.box_lo().y == doctest::Approx(0.0));
+          CHECK_CLOSE_ABS(p.box_lo().y, 0.0, 0, 1e-12);
           const double xc = 0.5 * (p.box_lo().x + p.box_hi().x), zc = 0.5 * (p.box_lo().z + p.box_hi().z);
           CHECK(xc > s.road_left);
           CHECK(xc < s.road_right());
@@ -245,7 +246,7 @@ TEST_CASE("over a batch of seeds every class appears and each class has the dept
           const Vec3 inv{1 / ray.d.x, 1 / ray.d.y, 1 / ray.d.z};
           if (imaging::detail::intersect_primitive(ray, inv, p, best, t, n)) best = std::min(best, t);
         }
-        CHECK(best * ray.d.z == doctest::Approx(d).epsilon(1e-6));
+        CHECK_CLOSE(best * ray.d.z, d, 1.2e-7);  // d: a double depth rounded to float once
       }
   }
   for (int c = 0; c < kNumClasses; ++c) CHECK_MESSAGE(seen.count(c) == 1, "class never seen: " << class_name(c));
@@ -271,14 +272,14 @@ TEST_CASE("the rig and its scaling") {
   CHECK(r.gated_left.width == 1280);
   CHECK(r.gated_left.height == 720);
   CHECK(r.rccb_left.width == 3840);
-  CHECK(r.gated_left.fx == doctest::Approx(2401.082713));
-  CHECK(r.rccb_left.fx == doctest::Approx(3 * 2401.082713));
-  CHECK(r.gated_right.pos.x - r.gated_left.pos.x == doctest::Approx(0.76));
-  CHECK(r.rccb_right.pos.x - r.rccb_left.pos.x == doctest::Approx(0.76));
+  CHECK_CLOSE(r.gated_left.fx, 2401.082713, 0);
+  CHECK_CLOSE(r.rccb_left.fx, 3 * 2401.082713, 0);
+  CHECK_CLOSE(r.gated_right.pos.x - r.gated_left.pos.x, 0.76, 1e-15);
+  CHECK_CLOSE(r.rccb_right.pos.x - r.rccb_left.pos.x, 0.76, 1e-15);
   CHECK(r.rccb_left.pos.y > r.gated_left.pos.y);
   const Rig q = Rig::make(0.25);
   CHECK(q.gated_left.width == 320);
-  CHECK(q.gated_left.fx == doctest::Approx(2401.082713 / 4));
+  CHECK_CLOSE(q.gated_left.fx, 2401.082713 / 4, 1e-15);
   CHECK_GR_ERROR(Rig::make(0.0), "Rig::make:", "scale");
 }
 
