@@ -25,6 +25,7 @@ struct ZipEntry {
   uint16_t method = 0;
   uint32_t crc = 0;
   uint64_t csize = 0, usize = 0, local_offset = 0;
+  uint64_t cd_offset = 0;  // where the central directory starts: every member's data ends at or before it
 };
 
 inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
@@ -41,22 +42,35 @@ inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
       eocd = i;
       break;
     }
-  if (eocd < 0) io::detail::file_fail(op, f.path(), "no ZIP end-of-central-directory record (not an .npz file)");
+  if (eocd < 0) {
+    // The record's signature within the last 21 bytes: the file was cut short, not something other than a ZIP.
+    for (int64_t i = int64_t(tail) - 4; i >= 0 && i > int64_t(tail) - 22; --i)
+      if (io::detail::le32(&t[size_t(i)]) == 0x06054b50u)
+        io::detail::file_fail(op, f.path(), "truncated ZIP end-of-central-directory record (", int64_t(tail) - i,
+                              " of 22 bytes at the end of the file)");
+    io::detail::file_fail(op, f.path(), "no ZIP end-of-central-directory record (not an .npz file)");
+  }
   const unsigned char* e = &t[size_t(eocd)];
+  const uint64_t eocd_at = size - tail + uint64_t(eocd);  // the record's offset in the file
   const uint64_t entries = io::detail::le16(e + 10), cd_size = io::detail::le32(e + 12),
                  cd_off = io::detail::le32(e + 16);
   if (entries == 0xFFFF || cd_size == 0xFFFFFFFFu || cd_off == 0xFFFFFFFFu)
     io::detail::file_fail(op, f.path(), "ZIP64 central directory is not supported (archive > 4 GiB?)");
-  if (cd_off > size || cd_size > size - cd_off)
+  // The directory ends where the end record starts (a bound by the file size let a size one too large pass).
+  if (cd_off > eocd_at || cd_size > eocd_at - cd_off)
     io::detail::file_fail(op, f.path(), "central directory (offset ", cd_off, ", ", cd_size,
-                          " bytes) runs past the end of the file (", size, " bytes)");
+                          " bytes) runs past the end-of-central-directory record at byte ", eocd_at, " (file of ",
+                          size, " bytes)");
   std::vector<unsigned char> cd(static_cast<size_t>(cd_size));
   f.read(cd_off, cd.data(), cd_size, "the central directory");
   std::vector<ZipEntry> out;
   uint64_t p = 0;
   for (uint64_t k = 0; k < entries; ++k) {
-    if (cd_size - p < 46 || io::detail::le32(&cd[size_t(p)]) != 0x02014b50u)
-      io::detail::file_fail(op, f.path(), "central directory entry ", k, " is truncated or has a bad signature");
+    if (cd_size - p < 46)
+      io::detail::file_fail(op, f.path(), "central directory entry ", k, " is truncated (", cd_size - p,
+                            " of 46 bytes left in the directory)");
+    if (io::detail::le32(&cd[size_t(p)]) != 0x02014b50u)
+      io::detail::file_fail(op, f.path(), "central directory entry ", k, " has a bad signature");
     const unsigned char* h = &cd[size_t(p)];
     ZipEntry z;
     z.method = io::detail::le16(h + 10);
@@ -65,6 +79,7 @@ inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
     z.usize = io::detail::le32(h + 24);
     const uint64_t nlen = io::detail::le16(h + 28), xlen = io::detail::le16(h + 30), clen = io::detail::le16(h + 32);
     z.local_offset = io::detail::le32(h + 42);
+    z.cd_offset = cd_off;
     if (cd_size - p - 46 < nlen + xlen + clen)
       io::detail::file_fail(op, f.path(), "central directory entry ", k, " names run past the directory");
     z.name.assign(reinterpret_cast<const char*>(h + 46), size_t(nlen));
@@ -111,9 +126,11 @@ inline std::vector<unsigned char> zip_read(io::detail::FileReader& f, const ZipE
   if (io::detail::le32(lh) != 0x04034b50u)
     io::detail::file_fail(op, path, "member '", z.name, "': bad local header signature");
   const uint64_t data = z.local_offset + 30 + io::detail::le16(lh + 26) + io::detail::le16(lh + 28);
-  if (data > f.size() || z.csize > f.size() - data)
+  // Members precede the central directory: a size one too large must not read into it (that read ended in a
+  // CRC mismatch for a stored member, and passed for a deflated one whose stream ends early).
+  if (data > z.cd_offset || z.csize > z.cd_offset - data)
     io::detail::file_fail(op, path, "member '", z.name, "' data (", z.csize, " bytes at ", data,
-                          ") runs past the end of the file");
+                          ") runs past the start of the central directory (byte ", z.cd_offset, ")");
   std::vector<unsigned char> comp(static_cast<size_t>(z.csize));
   f.read(data, comp.data(), z.csize, "member data");
   std::vector<unsigned char> out;
@@ -145,8 +162,8 @@ inline std::vector<unsigned char> zip_read(io::detail::FileReader& f, const ZipE
 template <class T>
 Tensor<T> npy_from_bytes(const std::vector<unsigned char>& b, const std::string& where) {
   const char* op = "load_npz";
-  if (b.size() < 10 || std::memcmp(b.data(), "\x93NUMPY", 6) != 0)
-    fail(op, where, ": member is not a .npy array (bad magic)");
+  if (b.size() < 10) fail(op, where, ": member of ", b.size(), " bytes is too short for a .npy header (10 bytes)");
+  if (std::memcmp(b.data(), "\x93NUMPY", 6) != 0) fail(op, where, ": member is not a .npy array (bad magic)");
   const int major = b[6];
   if (major < 1 || major > 3) fail(op, where, ": unsupported .npy version ", major);
   uint64_t hlen, hstart;
@@ -154,13 +171,14 @@ Tensor<T> npy_from_bytes(const std::vector<unsigned char>& b, const std::string&
     hlen = io::detail::le16(&b[8]);
     hstart = 10;
   } else {
-    if (b.size() < 12) fail(op, where, ": truncated .npy header");
+    if (b.size() < 12) fail(op, where, ": truncated .npy header (", b.size(), " bytes, version ", major, " needs 12)");
     hlen = io::detail::le32(&b[8]);
     hstart = 12;
   }
-  if (hlen > b.size() - hstart) fail(op, where, ": .npy header runs past the member");
+  if (hlen > b.size() - hstart)
+    fail(op, where, ": .npy header length ", hlen, " runs past the member (", b.size(), " bytes)");
   const std::string text(reinterpret_cast<const char*>(&b[size_t(hstart)]), size_t(hlen));
-  const io::detail::NpyHeader h = io::detail::NpyHeaderParser(text, where).parse();
+  const io::detail::NpyHeader h = io::detail::NpyHeaderParser(text, where, op).parse();
   if (h.fortran && h.shape.size() > 1) fail(op, where, ": Fortran-order arrays are not supported in .npz");
   const uint64_t avail = b.size() - hstart - hlen;
   uint64_t nbytes = 0;

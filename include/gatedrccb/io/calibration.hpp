@@ -95,7 +95,8 @@ inline CameraInfo camera_info_from_json(const nlohmann::json& j, const std::stri
   // Range-check the doubles before converting: int64_t(1e300) is undefined (UBSan, an input run through
   // fuzz_calibration).
   const double w = detail::get_num(j, "width", path, where), h = detail::get_num(j, "height", path, where);
-  if (!(w >= 1 && h >= 1 && w <= (1 << 16) && h <= (1 << 16)))
+  // Whole numbers only: a width of 640.5 was truncated to 640 (ROS stores uint32).
+  if (!(w >= 1 && h >= 1 && w <= (1 << 16) && h <= (1 << 16) && w == std::floor(w) && h == std::floor(h)))
     fail("load_calibration", path, ": ", where, " has a bad image size ", w, "x", h);
   c.width = int64_t(w), c.height = int64_t(h);
   c.K = detail::get_arr<9>(j, "K", path, where);

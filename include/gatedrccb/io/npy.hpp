@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <cstring>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "../core/tensor.hpp"
@@ -36,7 +37,10 @@ struct NpyHeader {
 // Parses the dict literal of a .npy header (np.lib.format's three keys, each exactly once, nothing else).
 class NpyHeaderParser {
  public:
-  NpyHeaderParser(const std::string& text, const std::string& path) : s_(text), path_(path) {}
+  // `where` names the file in errors as the caller's other errors do: "'<path>'" for load_npy, "'<path>' member
+  // '<name>'" for load_npz (whose errors then start with its own name, not load_npy's).
+  NpyHeaderParser(const std::string& text, std::string where, const char* op = "load_npy")
+      : s_(text), where_(std::move(where)), op_(op) {}
 
   NpyHeader parse() {
     NpyHeader h;
@@ -89,7 +93,7 @@ class NpyHeaderParser {
 
  private:
   [[noreturn]] void bad(const std::string& what) const {
-    file_fail("load_npy", path_, "bad header: ", what, " (at byte ", i_, " of the header)");
+    fail(op_, where_, ": bad header: ", what, " (at byte ", i_, " of the header)");
   }
   char peek() const { return i_ < s_.size() ? s_[i_] : '\0'; }
   void ws() {
@@ -152,7 +156,8 @@ class NpyHeaderParser {
   }
 
   const std::string& s_;
-  const std::string& path_;
+  const std::string where_;
+  const char* op_;
   size_t i_ = 0;
 };
 
@@ -168,7 +173,8 @@ inline NpyHeader read_npy_header(FileReader& f) {
     hlen = le16(pre + 8);
     hstart = 10;
   } else {
-    if (f.size() < 12) file_fail("load_npy", f.path(), "file too short for a version ", major, " header");
+    if (f.size() < 12)
+      file_fail("load_npy", f.path(), "file too short for a version ", major, " header (", f.size(), " bytes)");
     f.read(8, pre + 8, 4, "the header length");
     hlen = le32(pre + 8);
     hstart = 12;
@@ -177,7 +183,7 @@ inline NpyHeader read_npy_header(FileReader& f) {
     file_fail("load_npy", f.path(), "header length ", hlen, " runs past the end of the file (", f.size(), " bytes)");
   std::string text(size_t(hlen), '\0');
   f.read(hstart, text.data(), hlen, "the header");
-  NpyHeader h = NpyHeaderParser(text, f.path()).parse();
+  NpyHeader h = NpyHeaderParser(text, "'" + f.path() + "'").parse();
   h.data_offset = hstart + hlen;
   return h;
 }
