@@ -183,7 +183,9 @@ void run_backward(const Tensor<T>& root, const Tensor<T>& grad_output) {
   if (grad_output.shape() != root.shape())
     fail("backward", "grad_output of shape ", grad_output.shape(), " does not match the tensor's shape ", root.shape());
   if (!meta->grad_fn) {
-    accumulate(meta->grad, grad_output);
+    // grad_output is the caller's tensor, seen here through a reference (its use_count says nothing about who
+    // else holds it): a second handle makes accumulate() copy it instead of taking its buffer.
+    accumulate(meta->grad, Tensor<T>(grad_output));
     return;
   }
   // Collect the reachable nodes and count, for each, how many reachable nodes feed gradient into it.
