@@ -11,7 +11,6 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
-#include <sstream>
 
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/geometry/disparity.hpp>

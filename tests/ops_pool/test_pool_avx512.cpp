@@ -272,11 +272,12 @@ TEST_CASE("max_pool2d with per-axis kernel, stride, padding, dilation in float: 
 TEST_CASE("avg_pool2d with per-axis kernel, stride, padding in float: a double definition, vector = scalar") {
   // Each vector path with unequal row/column parameters: strides 1 and 2 (row loads), 4 (deinterleaved loads) with
   // sh != 4 and sh = 4 with sw = 3 (which must not take it), the non-overlapping gradient with kh <= sh, kw <= sw and
-  // ph != pw, the overlapping one where kw > sw although kw <= sh, and a kernel 9 wide.
+  // ph != pw (with sw = 3 at W = 33, where the third 16-column chunk's first window moves with the padding), the
+  // overlapping one where kw > sw although kw <= sh, and a kernel 9 wide.
   const Geom geoms[] = {
       {3, 2, 1, 2, 1, 0, 1, 1}, {2, 3, 2, 1, 0, 1, 1, 1}, {2, 2, 1, 4, 1, 0, 1, 1}, {2, 3, 4, 4, 1, 0, 1, 1},
       {1, 3, 2, 4, 0, 1, 1, 1}, {3, 2, 4, 3, 1, 1, 1, 1}, {2, 3, 3, 2, 1, 1, 1, 1}, {2, 9, 1, 2, 1, 4, 1, 1},
-      {3, 1, 2, 1, 1, 0, 1, 1}, {2, 2, 2, 2, 0, 1, 1, 1}, {3, 2, 3, 2, 0, 1, 1, 1},
+      {3, 1, 2, 1, 1, 0, 1, 1}, {2, 2, 2, 2, 0, 1, 1, 1}, {3, 2, 3, 2, 0, 1, 1, 1}, {2, 3, 3, 3, 1, 0, 1, 1},
   };
   uint64_t seed = 1300;
   int runs = 0;
@@ -303,6 +304,6 @@ TEST_CASE("avg_pool2d with per-axis kernel, stride, padding in float: a double d
 #endif
           ++runs;
         }
-  CHECK(runs == 208);
+  CHECK(runs == 224);
 }
 
