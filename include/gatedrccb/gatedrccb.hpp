@@ -76,12 +76,12 @@
 #include "imaging/visualize.hpp"
 #include "data/gated2depth.hpp"
 #include "data/gated_stereo.hpp"
-#include "data/npz.hpp"
 #include "data/own_layout.hpp"
 #include "eval/depth_files.hpp"
 #include "eval/report_json.hpp"
 #include "io/calibration.hpp"
 #include "io/image.hpp"
+#include "io/npz.hpp"
 #include "io/safetensors.hpp"
 #include "io/state_dict.hpp"
 #endif

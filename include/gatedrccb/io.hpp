@@ -5,5 +5,6 @@
 #include "io/calibration.hpp"
 #include "io/image.hpp"
 #include "io/npy.hpp"
+#include "io/npz.hpp"
 #include "io/safetensors.hpp"
 #include "io/state_dict.hpp"

@@ -11,7 +11,7 @@
 
 #include <gatedrccb/data/gated2depth.hpp>
 #include <gatedrccb/data/gated_stereo.hpp>
-#include <gatedrccb/data/npz.hpp>
+#include <gatedrccb/io/npz.hpp>
 
 #include "gradcheck.hpp"
 #include "npz_writer.hpp"
@@ -57,11 +57,11 @@ TEST_CASE("npz: stored, deflated and ZIP64-local-header archives round trip") {
       npz_test::write(p, npz_test::zip({{"arr_0.npy", npz_test::npy_f32({2, 3}, v)},
                                         {"extra.npy", npz_test::npy_f32({3}, w)}},
                                        deflate, z64));
-      TF a = gd::load_npz<float>(p);
+      TF a = gr::io::load_npz<float>(p);
       CHECK(a.shape() == gr::Shape{2, 3});
       CHECK(a.to_vector() == v);
-      CHECK(gd::load_npz<double>(p, "extra").to_vector() == std::vector<double>{10, 11, 12});
-      CHECK(gd::npz_keys(p) == std::vector<std::string>{"arr_0", "extra"});
+      CHECK(gr::io::load_npz<double>(p, "extra").to_vector() == std::vector<double>{10, 11, 12});
+      CHECK(gr::io::npz_keys(p) == std::vector<std::string>{"arr_0", "extra"});
     }
 }
 
@@ -70,28 +70,28 @@ TEST_CASE("npz: corrupt files throw naming the file") {
   const std::string p = d + "/c.npz";
   const auto good = npz_test::zip({{"arr_0.npy", npz_test::npy_f32({2, 2}, {1, 2, 3, 4})}}, false, false);
   npz_test::write(p, good);
-  CHECK_GR_ERROR(gd::load_npz<float>(p, "nope"), "load_npz:", p.c_str(), "no array 'nope'");
+  CHECK_GR_ERROR(gr::io::load_npz<float>(p, "nope"), "load_npz:", p.c_str(), "no array 'nope'");
   {
     auto b = good;
     b[b.size() / 3] ^= 0x40;  // a byte of the stored member's data: CRC mismatch (or a broken header)
     npz_test::write(p, b);
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str());
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str());
   }
   {
     auto b = good;
     b.resize(b.size() - 30);  // truncated: the end record is gone
     npz_test::write(p, b);
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "end-of-central-directory");
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str(), "end-of-central-directory");
   }
   {
     npz_test::write(p, npz_test::Bytes(100, 7));
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str());
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str());
   }
   {
     // the member says 2×3 but holds four values
     auto npy = npz_test::npy_f32({2, 3}, {1, 2, 3, 4});
     npz_test::write(p, npz_test::zip({{"arr_0.npy", npy}}, true, false));
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "[2,3]");
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str(), "[2,3]");
   }
   {
     // the central directory's compression method (the reader trusts only the directory, as np.savez requires)
@@ -99,7 +99,7 @@ TEST_CASE("npz: corrupt files throw naming the file") {
     const size_t cd = b.size() - 22 - (46 + 9);  // one entry named "arr_0.npy" before the 22-byte end record
     b[cd + 10] = 12;
     npz_test::write(p, b);
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "compression method 12");
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str(), "compression method 12");
   }
   {
     // a deflated member that claims far more bytes than deflate can produce (found by fuzz_npz): refused before
@@ -108,9 +108,9 @@ TEST_CASE("npz: corrupt files throw naming the file") {
     const size_t cd = b.size() - 22 - (46 + 9);
     b[cd + 24] = 0xFF, b[cd + 25] = 0xFF, b[cd + 26] = 0xFF, b[cd + 27] = 0x3F;
     npz_test::write(p, b);
-    CHECK_GR_ERROR(gd::load_npz<float>(p), "load_npz:", p.c_str(), "1032:1");
+    CHECK_GR_ERROR(gr::io::load_npz<float>(p), "load_npz:", p.c_str(), "1032:1");
   }
-  CHECK_GR_ERROR(gd::load_npz<float>(d + "/missing.npz"), "load_npz:", "missing.npz");
+  CHECK_GR_ERROR(gr::io::load_npz<float>(d + "/missing.npz"), "load_npz:", "missing.npz");
 }
 
 TEST_CASE("Gated2Depth layout: split, normalised slices, LiDAR depth, and errors naming the file") {

@@ -1,10 +1,10 @@
-// libFuzzer target for data::load_npz (ZIP directory, stored/deflate members, CRC, the .npy member): every input
+// libFuzzer target for io::load_npz (ZIP directory, stored/deflate members, CRC, the .npy member): every input
 // is written to a file and read as float and as double, by key arr_0 and by listing its keys. The reader may only
 // throw gatedrccb::Error; anything else is a finding (see README.md). Needs zlib: link with -lz.
 #include <cstdint>
 #include <string>
 
-#include <gatedrccb/data/npz.hpp>
+#include <gatedrccb/io/npz.hpp>
 
 #include "fuzz_util.hpp"
 
@@ -16,8 +16,8 @@ const std::string& input_path() {
 template <class T>
 void read_as() {
   try {
-    for (const auto& k : gatedrccb::data::npz_keys(input_path())) {
-      fuzz::check_tensor(gatedrccb::data::load_npz<T>(input_path(), k.size() > 64 ? "arr_0" : k));
+    for (const auto& k : gatedrccb::io::npz_keys(input_path())) {
+      fuzz::check_tensor(gatedrccb::io::load_npz<T>(input_path(), k.size() > 64 ? "arr_0" : k));
     }
   } catch (const gatedrccb::Error&) {
   }

@@ -19,7 +19,7 @@
 #include <sys/stat.h>
 
 #include <gatedrccb/data/gated_stereo.hpp>
-#include <gatedrccb/data/npz.hpp>
+#include <gatedrccb/io/npz.hpp>
 #include <gatedrccb/eval/depth_files.hpp>
 #include <gatedrccb/io/calibration.hpp>
 #include <gatedrccb/io/image.hpp>
@@ -344,7 +344,7 @@ TEST_CASE("reader bounds, npz: the archive's size and its end record (cut short,
   const std::string p = P("eocd.npz");
   auto load = [&](const Bytes& b) {
     write(p, b);
-    return gd::load_npz<float>(p);
+    return io::load_npz<float>(p);
   };
   const Bytes good = zip_stored(spec(npz_test::npy_f32({2, 2}, k4)));
   CHECK(load(good).to_vector() == k4);
@@ -352,7 +352,7 @@ TEST_CASE("reader bounds, npz: the archive's size and its end record (cut short,
   Bytes empty = {0x50, 0x4b, 0x05, 0x06};
   empty.resize(22, 0);
   write(p, empty);
-  CHECK(gd::npz_keys(p).empty());
+  CHECK(io::npz_keys(p).empty());
   CHECK_ERR(load(empty), "load_npz:", "rb_eocd.npz", "no array 'arr_0'");
   CHECK_ERR(load(Bytes(empty.begin(), empty.end() - 1)), "file too short for a ZIP archive (21 bytes)");
   // The end record cut short is named truncated (with how much of it is left), not "not an .npz file".
@@ -378,7 +378,7 @@ TEST_CASE("reader bounds, npz: the central directory's offset, size and entries 
   const std::string p = P("cd.npz");
   auto load = [&](const Bytes& b) {
     write(p, b);
-    return gd::load_npz<float>(p);
+    return io::load_npz<float>(p);
   };
   const Bytes good = zip_stored(spec(npz_test::npy_f32({2, 2}, k4)));
   const size_t e = eocd_of(good), cd = cd_of(good), cd_size = e - cd;  // the directory ends where the record starts
@@ -421,7 +421,7 @@ TEST_CASE("reader bounds, npz: ZIP64 extra fields in the central directory at th
   const std::string p = P("zip64.npz");
   auto load = [&](const ZipSpec& s) {
     write(p, zip_stored(s));
-    return gd::load_npz<float>(p);
+    return io::load_npz<float>(p);
   };
   const Bytes m = npz_test::npy_f32({2, 2}, k4);
   const uint64_t n = m.size();
@@ -454,7 +454,7 @@ TEST_CASE("reader bounds, npz: a member's sizes and offset (limits, the central 
   const std::string p = P("member.npz");
   auto load = [&](const Bytes& b) {
     write(p, b);
-    return gd::load_npz<float>(p);
+    return io::load_npz<float>(p);
   };
   const Bytes m = npz_test::npy_f32({2, 2}, k4);
   const uint32_t n = uint32_t(m.size());
@@ -508,7 +508,7 @@ TEST_CASE("reader bounds, npz: the .npy inside a member (its prefix, header leng
   const std::string p = P("npy_member.npz");
   auto load = [&](const std::string& member) {
     write(p, zip_stored(spec(bytes_of(member))));
-    return gd::load_npz<float>(p);
+    return io::load_npz<float>(p);
   };
   const std::string where = "load_npz: '" + p + "' member 'arr_0.npy': ";
   const std::string d16 = f32(1) + f32(2) + f32(3) + f32(4);

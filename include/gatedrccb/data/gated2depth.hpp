@@ -13,7 +13,7 @@
 
 #include "../io/atomic_file.hpp"
 #include "../io/image.hpp"
-#include "npz.hpp"
+#include "../io/npz.hpp"
 
 namespace gatedrccb::data {
 
@@ -79,7 +79,7 @@ inline Tensor<float> load_gated10(const std::string& path, const char* op) {
 
 // An .npz depth map (arr_0, H×W or 1×H×W) as 1×H×W metres; finite and >= 0.
 inline Tensor<float> load_npz_depth(const std::string& path, const char* op) {
-  Tensor<float> t = load_npz<float>(path, "arr_0");
+  Tensor<float> t = io::load_npz<float>(path, "arr_0");
   if (t.dim() == 2) t = Tensor<float>::make_view(t, {1, t.size(0), t.size(1)}, {t.numel(), t.size(1), 1}, 0);
   if (t.dim() != 3 || t.size(0) != 1) fail(op, path, ": expected an H×W depth map, got ", t.shape());
   const float* p = t.data();

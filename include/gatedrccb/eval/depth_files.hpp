@@ -2,15 +2,15 @@
 // Depth maps on disk for evaluation (needs the io component): one file per frame id,
 //   <id>.png  16-bit PNG, metres × 256 (KITTI convention; 0 = no value), or
 //   <id>.npy  float32 (or any dtype io::load_npy reads) metres,
-//   <id>.npz  its array arr_0 in metres (the public datasets' LiDAR maps; data/npz.hpp),
+//   <id>.npz  its array arr_0 in metres (the public datasets' LiDAR maps; io/npz.hpp),
 // each H×W or 1×H×W. Every value must be finite and >= 0; 8-bit PNGs and multi-channel images are rejected.
 // Errors are gatedrccb::Error naming the file.
 #include <string>
 #include <sys/stat.h>
 
-#include "../data/npz.hpp"
 #include "../io/image.hpp"
 #include "../io/npy.hpp"
+#include "../io/npz.hpp"
 
 namespace gatedrccb::eval {
 
@@ -37,7 +37,7 @@ inline Tensor<float> load_depth_map(const std::string& path) {
   } else if (ends_with(path, ".npy")) {
     t = io::load_npy<float>(path).contiguous();
   } else if (ends_with(path, ".npz")) {
-    t = data::load_npz<float>(path, "arr_0");
+    t = io::load_npz<float>(path, "arr_0");
   } else {
     fail(op, path, ": unknown depth file type (expected .png, .npy or .npz)");
   }

@@ -12,9 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "../io/npy.hpp"
+#include "npy.hpp"
 
-namespace gatedrccb::data {
+namespace gatedrccb::io {
 
 namespace detail {
 
@@ -28,37 +28,37 @@ struct ZipEntry {
   uint64_t cd_offset = 0;  // where the central directory starts: every member's data ends at or before it
 };
 
-inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
+inline std::vector<ZipEntry> zip_directory(detail::FileReader& f) {
   const char* op = "load_npz";
   const uint64_t size = f.size();
-  if (size < 22) io::detail::file_fail(op, f.path(), "file too short for a ZIP archive (", size, " bytes)");
+  if (size < 22) detail::file_fail(op, f.path(), "file too short for a ZIP archive (", size, " bytes)");
   // The end-of-central-directory record: the last 22 bytes plus a comment of at most 65535 bytes.
   const uint64_t tail = std::min<uint64_t>(size, 22 + 65535);
   std::vector<unsigned char> t(static_cast<size_t>(tail));
   f.read(size - tail, t.data(), tail, "the end of central directory");
   int64_t eocd = -1;
   for (int64_t i = int64_t(tail) - 22; i >= 0; --i)
-    if (io::detail::le32(&t[size_t(i)]) == 0x06054b50u) {
+    if (detail::le32(&t[size_t(i)]) == 0x06054b50u) {
       eocd = i;
       break;
     }
   if (eocd < 0) {
     // The record's signature within the last 21 bytes: the file was cut short, not something other than a ZIP.
     for (int64_t i = int64_t(tail) - 4; i >= 0 && i > int64_t(tail) - 22; --i)
-      if (io::detail::le32(&t[size_t(i)]) == 0x06054b50u)
-        io::detail::file_fail(op, f.path(), "truncated ZIP end-of-central-directory record (", int64_t(tail) - i,
+      if (detail::le32(&t[size_t(i)]) == 0x06054b50u)
+        detail::file_fail(op, f.path(), "truncated ZIP end-of-central-directory record (", int64_t(tail) - i,
                               " of 22 bytes at the end of the file)");
-    io::detail::file_fail(op, f.path(), "no ZIP end-of-central-directory record (not an .npz file)");
+    detail::file_fail(op, f.path(), "no ZIP end-of-central-directory record (not an .npz file)");
   }
   const unsigned char* e = &t[size_t(eocd)];
   const uint64_t eocd_at = size - tail + uint64_t(eocd);  // the record's offset in the file
-  const uint64_t entries = io::detail::le16(e + 10), cd_size = io::detail::le32(e + 12),
-                 cd_off = io::detail::le32(e + 16);
+  const uint64_t entries = detail::le16(e + 10), cd_size = detail::le32(e + 12),
+                 cd_off = detail::le32(e + 16);
   if (entries == 0xFFFF || cd_size == 0xFFFFFFFFu || cd_off == 0xFFFFFFFFu)
-    io::detail::file_fail(op, f.path(), "ZIP64 central directory is not supported (archive > 4 GiB?)");
+    detail::file_fail(op, f.path(), "ZIP64 central directory is not supported (archive > 4 GiB?)");
   // The directory ends where the end record starts (a bound by the file size let a size one too large pass).
   if (cd_off > eocd_at || cd_size > eocd_at - cd_off)
-    io::detail::file_fail(op, f.path(), "central directory (offset ", cd_off, ", ", cd_size,
+    detail::file_fail(op, f.path(), "central directory (offset ", cd_off, ", ", cd_size,
                           " bytes) runs past the end-of-central-directory record at byte ", eocd_at, " (file of ",
                           size, " bytes)");
   std::vector<unsigned char> cd(static_cast<size_t>(cd_size));
@@ -67,33 +67,33 @@ inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
   uint64_t p = 0;
   for (uint64_t k = 0; k < entries; ++k) {
     if (cd_size - p < 46)
-      io::detail::file_fail(op, f.path(), "central directory entry ", k, " is truncated (", cd_size - p,
+      detail::file_fail(op, f.path(), "central directory entry ", k, " is truncated (", cd_size - p,
                             " of 46 bytes left in the directory)");
-    if (io::detail::le32(&cd[size_t(p)]) != 0x02014b50u)
-      io::detail::file_fail(op, f.path(), "central directory entry ", k, " has a bad signature");
+    if (detail::le32(&cd[size_t(p)]) != 0x02014b50u)
+      detail::file_fail(op, f.path(), "central directory entry ", k, " has a bad signature");
     const unsigned char* h = &cd[size_t(p)];
     ZipEntry z;
-    z.method = io::detail::le16(h + 10);
-    z.crc = io::detail::le32(h + 16);
-    z.csize = io::detail::le32(h + 20);
-    z.usize = io::detail::le32(h + 24);
-    const uint64_t nlen = io::detail::le16(h + 28), xlen = io::detail::le16(h + 30), clen = io::detail::le16(h + 32);
-    z.local_offset = io::detail::le32(h + 42);
+    z.method = detail::le16(h + 10);
+    z.crc = detail::le32(h + 16);
+    z.csize = detail::le32(h + 20);
+    z.usize = detail::le32(h + 24);
+    const uint64_t nlen = detail::le16(h + 28), xlen = detail::le16(h + 30), clen = detail::le16(h + 32);
+    z.local_offset = detail::le32(h + 42);
     z.cd_offset = cd_off;
     if (cd_size - p - 46 < nlen + xlen + clen)
-      io::detail::file_fail(op, f.path(), "central directory entry ", k, " names run past the directory");
+      detail::file_fail(op, f.path(), "central directory entry ", k, " names run past the directory");
     z.name.assign(reinterpret_cast<const char*>(h + 46), size_t(nlen));
     // ZIP64 extra field (id 1): the 64-bit values of the fields that read 0xFFFFFFFF, in this order.
     const unsigned char* x = h + 46 + nlen;
     for (uint64_t q = 0; q + 4 <= xlen;) {
-      const uint16_t id = io::detail::le16(x + q), len = io::detail::le16(x + q + 2);
-      if (q + 4 + len > xlen) io::detail::file_fail(op, f.path(), "entry '", z.name, "': bad extra field");
+      const uint16_t id = detail::le16(x + q), len = detail::le16(x + q + 2);
+      if (q + 4 + len > xlen) detail::file_fail(op, f.path(), "entry '", z.name, "': bad extra field");
       if (id == 1) {
         uint64_t r = q + 4;
         auto take = [&](uint64_t& v) {
           if (v != 0xFFFFFFFFu) return;
-          if (r + 8 > q + 4 + len) io::detail::file_fail(op, f.path(), "entry '", z.name, "': short ZIP64 field");
-          v = io::detail::le64(x + r);
+          if (r + 8 > q + 4 + len) detail::file_fail(op, f.path(), "entry '", z.name, "': short ZIP64 field");
+          v = detail::le64(x + r);
           r += 8;
         };
         take(z.usize);
@@ -109,40 +109,40 @@ inline std::vector<ZipEntry> zip_directory(io::detail::FileReader& f) {
 }
 
 // The decompressed bytes of one member.
-inline std::vector<unsigned char> zip_read(io::detail::FileReader& f, const ZipEntry& z) {
+inline std::vector<unsigned char> zip_read(detail::FileReader& f, const ZipEntry& z) {
   const char* op = "load_npz";
   const std::string& path = f.path();
   if (z.usize > kNpzMaxMember)
-    io::detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes (limit ", kNpzMaxMember, ")");
+    detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes (limit ", kNpzMaxMember, ")");
   // Deflate cannot expand data more than 1032:1, so a size claim beyond that is a lie: refuse it before allocating.
   if (z.method == 8 && z.usize > z.csize * 1032 + 1024)
-    io::detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes from ", z.csize,
+    detail::file_fail(op, path, "member '", z.name, "' claims ", z.usize, " bytes from ", z.csize,
                           " compressed bytes (more than deflate's 1032:1)");
   if (z.method != 0 && z.method != 8)
-    io::detail::file_fail(op, path, "member '", z.name, "' uses compression method ", z.method,
+    detail::file_fail(op, path, "member '", z.name, "' uses compression method ", z.method,
                           " (only stored and deflate are supported)");
   unsigned char lh[30];
   f.read(z.local_offset, lh, 30, "a local file header");
-  if (io::detail::le32(lh) != 0x04034b50u)
-    io::detail::file_fail(op, path, "member '", z.name, "': bad local header signature");
-  const uint64_t data = z.local_offset + 30 + io::detail::le16(lh + 26) + io::detail::le16(lh + 28);
+  if (detail::le32(lh) != 0x04034b50u)
+    detail::file_fail(op, path, "member '", z.name, "': bad local header signature");
+  const uint64_t data = z.local_offset + 30 + detail::le16(lh + 26) + detail::le16(lh + 28);
   // Members precede the central directory: a size one too large must not read into it (that read ended in a
   // CRC mismatch for a stored member, and passed for a deflated one whose stream ends early).
   if (data > z.cd_offset || z.csize > z.cd_offset - data)
-    io::detail::file_fail(op, path, "member '", z.name, "' data (", z.csize, " bytes at ", data,
+    detail::file_fail(op, path, "member '", z.name, "' data (", z.csize, " bytes at ", data,
                           ") runs past the start of the central directory (byte ", z.cd_offset, ")");
   std::vector<unsigned char> comp(static_cast<size_t>(z.csize));
   f.read(data, comp.data(), z.csize, "member data");
   std::vector<unsigned char> out;
   if (z.method == 0) {
     if (z.csize != z.usize)
-      io::detail::file_fail(op, path, "stored member '", z.name, "' has sizes ", z.csize, " != ", z.usize);
+      detail::file_fail(op, path, "stored member '", z.name, "' has sizes ", z.csize, " != ", z.usize);
     out = std::move(comp);
   } else {
     out.resize(size_t(z.usize));
     z_stream s;
     std::memset(&s, 0, sizeof(s));
-    if (inflateInit2(&s, -MAX_WBITS) != Z_OK) io::detail::file_fail(op, path, "zlib initialisation failed");
+    if (inflateInit2(&s, -MAX_WBITS) != Z_OK) detail::file_fail(op, path, "zlib initialisation failed");
     s.next_in = comp.data();
     s.avail_in = uInt(comp.size());
     s.next_out = out.data();
@@ -151,11 +151,11 @@ inline std::vector<unsigned char> zip_read(io::detail::FileReader& f, const ZipE
     const uint64_t produced = s.total_out;
     inflateEnd(&s);
     if (rc != Z_STREAM_END || produced != z.usize)
-      io::detail::file_fail(op, path, "member '", z.name, "': corrupt deflate data (zlib ", rc, ", ", produced,
+      detail::file_fail(op, path, "member '", z.name, "': corrupt deflate data (zlib ", rc, ", ", produced,
                             " of ", z.usize, " bytes)");
   }
   const uint32_t crc = uint32_t(crc32(0L, out.data(), uInt(out.size())));
-  if (crc != z.crc) io::detail::file_fail(op, path, "member '", z.name, "': CRC-32 mismatch (corrupt file)");
+  if (crc != z.crc) detail::file_fail(op, path, "member '", z.name, "': CRC-32 mismatch (corrupt file)");
   return out;
 }
 
@@ -168,25 +168,25 @@ Tensor<T> npy_from_bytes(const std::vector<unsigned char>& b, const std::string&
   if (major < 1 || major > 3) fail(op, where, ": unsupported .npy version ", major);
   uint64_t hlen, hstart;
   if (major == 1) {
-    hlen = io::detail::le16(&b[8]);
+    hlen = detail::le16(&b[8]);
     hstart = 10;
   } else {
     if (b.size() < 12) fail(op, where, ": truncated .npy header (", b.size(), " bytes, version ", major, " needs 12)");
-    hlen = io::detail::le32(&b[8]);
+    hlen = detail::le32(&b[8]);
     hstart = 12;
   }
   if (hlen > b.size() - hstart)
     fail(op, where, ": .npy header length ", hlen, " runs past the member (", b.size(), " bytes)");
   const std::string text(reinterpret_cast<const char*>(&b[size_t(hstart)]), size_t(hlen));
-  const io::detail::NpyHeader h = io::detail::NpyHeaderParser(text, where, op).parse();
+  const detail::NpyHeader h = detail::NpyHeaderParser(text, where, op).parse();
   if (h.fortran && h.shape.size() > 1) fail(op, where, ": Fortran-order arrays are not supported in .npz");
   const uint64_t avail = b.size() - hstart - hlen;
   uint64_t nbytes = 0;
-  if (!io::detail::checked_nbytes(h.shape, uint64_t(h.itemsize), kNpzMaxMember, nbytes) || nbytes != avail)
+  if (!detail::checked_nbytes(h.shape, uint64_t(h.itemsize), kNpzMaxMember, nbytes) || nbytes != avail)
     fail(op, where, ": shape ", h.shape, " of ", h.itemsize, "-byte elements does not match the ", avail,
          " data bytes");
   Tensor<T> t = Tensor<T>::empty(h.shape);
-  io::detail::npy_convert(&b[size_t(hstart + hlen)], t.data(), t.numel(), h);
+  detail::npy_convert(&b[size_t(hstart + hlen)], t.data(), t.numel(), h);
   return t;
 }
 
@@ -194,7 +194,7 @@ Tensor<T> npy_from_bytes(const std::vector<unsigned char>& b, const std::string&
 
 // Names of the arrays in an .npz (member names without ".npy").
 inline std::vector<std::string> npz_keys(const std::string& path) {
-  io::detail::FileReader f("load_npz", path);
+  detail::FileReader f("load_npz", path);
   std::vector<std::string> keys;
   for (const auto& z : detail::zip_directory(f))
     keys.push_back(z.name.size() > 4 && z.name.compare(z.name.size() - 4, 4, ".npy") == 0
@@ -206,11 +206,11 @@ inline std::vector<std::string> npz_keys(const std::string& path) {
 // The array `key` (default "arr_0", np.savez's name for its first positional argument).
 template <class T>
 Tensor<T> load_npz(const std::string& path, const std::string& key = "arr_0") {
-  io::detail::FileReader f("load_npz", path);
+  detail::FileReader f("load_npz", path);
   for (const auto& z : detail::zip_directory(f))
     if (z.name == key + ".npy" || z.name == key)
       return detail::npy_from_bytes<T>(detail::zip_read(f, z), "'" + path + "' member '" + z.name + "'");
   fail("load_npz", "'", path, "': no array '", key, "'");
 }
 
-}  // namespace gatedrccb::data
+}  // namespace gatedrccb::io
