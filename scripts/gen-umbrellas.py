@@ -12,7 +12,7 @@ import re
 import sys
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "include", "gatedrccb")
-LAYERS = ["core", "ops", "nn", "optim", "geometry", "imaging", "models", "losses", "data", "eval", "io"]
+LAYERS = ["core", "ops", "nn", "optim", "geometry", "imaging", "models", "losses", "data", "eval", "viz", "io"]
 IO_DEPS = re.compile(r'#\s*include\s*<(stb_|stb/|png\.h|tiffio|tiff\.h|zlib\.h|nlohmann/)')
 INC = re.compile(r'#\s*include\s*"([^"]+)"')
 

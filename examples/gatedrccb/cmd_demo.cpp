@@ -15,7 +15,9 @@
 #include <gatedrccb/eval/metrics.hpp>
 #include <gatedrccb/imaging/ratio_depth.hpp>
 #include <gatedrccb/imaging/simulator.hpp>
-#include <gatedrccb/imaging/visualize.hpp>
+#include <gatedrccb/viz/colorize.hpp>
+#include <gatedrccb/viz/contact_sheet.hpp>
+#include <gatedrccb/viz/save_rgb.hpp>
 
 #include "commands.hpp"
 
@@ -31,6 +33,7 @@ struct DemoOptions {
 int run_demo(const DemoOptions& o) {
   using namespace gatedrccb;
   using namespace gatedrccb::imaging;
+  using namespace gatedrccb::viz;
   if (o.threads > 0) set_num_threads(o.threads);
   const auto t0 = std::chrono::steady_clock::now();
   const std::string ds = o.out + "/dataset", pics = o.out + "/pictures";

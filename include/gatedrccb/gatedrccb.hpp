@@ -6,6 +6,7 @@
 #include "core/autograd.hpp"
 #include "core/error.hpp"
 #include "core/generator.hpp"
+#include "core/named_tensors.hpp"
 #include "core/parallel.hpp"
 #include "core/scratch.hpp"
 #include "core/shape.hpp"
@@ -73,7 +74,8 @@
 #include "io/npy.hpp"
 #include "version.hpp"
 #if defined(GATEDRCCB_WITH_IO)
-#include "imaging/visualize.hpp"
+#include "nn/state_dict.hpp"
+#include "optim/state_file.hpp"
 #include "data/gated2depth.hpp"
 #include "data/gated_stereo.hpp"
 #include "data/own_layout.hpp"
@@ -83,5 +85,5 @@
 #include "io/image.hpp"
 #include "io/npz.hpp"
 #include "io/safetensors.hpp"
-#include "io/state_dict.hpp"
+#include "viz.hpp"
 #endif

@@ -9,4 +9,3 @@
 #include "imaging/sensors.hpp"
 #include "imaging/simulator.hpp"
 #include "imaging/texture.hpp"
-#include "imaging/visualize.hpp"
