@@ -32,7 +32,7 @@ target_include_directories(gatedrccb INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(gatedrccb INTERFACE Eigen3::Eigen)
-# Eigen's own threading would make GEMM results depend on the thread count (ARCHITECTURE.md).
+# Eigen's own threading would make GEMM results depend on the thread count (docs/ARCHITECTURE.md).
 target_compile_definitions(gatedrccb INTERFACE EIGEN_DONT_PARALLELIZE)
 if(GATEDRCCB_USE_OPENMP)
   target_link_libraries(gatedrccb INTERFACE OpenMP::OpenMP_CXX)

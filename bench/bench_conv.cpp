@@ -1,5 +1,5 @@
 // conv2d forward and forward+backward on the network's real shapes at a 256×512 input, plus pooling,
-// interpolate and grid_sample, on 1 and 2 threads. GFLOP/s against PERFORMANCE.md's limits (fp32 FMA peak ≈ 217 GFLOP/s on 1 core,
+// interpolate and grid_sample, on 1 and 2 threads. GFLOP/s against docs/PERFORMANCE.md's limits (fp32 FMA peak ≈ 217 GFLOP/s on 1 core,
 // ≈ 410 on 2; oneDNN ≈ 350 on its best 3×3 shapes); GB/s for pooling and resampling (triad ≈ 16 GB/s).
 // bench/torch_conv.py runs the same cases in PyTorch and prints the ratio against this program's JSON.
 //

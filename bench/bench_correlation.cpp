@@ -1,6 +1,6 @@
 // Group correlation (CREStereo's AGCL) and convex upsampling: the fused kernels against the composed reference
 // (grid_sample, pad, *, mean from this engine) measured in the same run, per case: median time, GFLOP/s and GB/s,
-// and the share of this machine's limits (PERFORMANCE.md: ~217 / ~410 GFLOP/s fp32 peak on 1 / 2 cores, ~16 GB/s
+// and the share of this machine's limits (docs/PERFORMANCE.md, measured on the AVX-512 VM: ~217 / ~410 GFLOP/s fp32 peak on 1 / 2 cores, ~16 GB/s
 // triad) as the roofline time max(flops / peak, bytes / bandwidth) over the measured time.
 //
 //   bench_correlation                 the full grid: C {64,128,256} × {48×64, 96×128, 192×256} × groups {1,4,8}

@@ -1,4 +1,4 @@
-// Elementwise throughput in GB/s against the machine's memory bandwidth (≈ 16 GB/s triad, PERFORMANCE.md), on 1
+// Elementwise throughput in GB/s against the machine's memory bandwidth (≈ 16 GB/s triad, docs/PERFORMANCE.md), on 1
 // and 2 threads. Bytes counted as STREAM does: each element read once and written once (no write-allocate).
 //
 // Rows per op: the op as users call it (a fresh output tensor each call, so the page faults of first touching a

@@ -1,6 +1,6 @@
 // Norms and attention: the fused kernels (ops/norm.hpp, ops/attention.hpp) against the same math composed from
 // basic ops, measured in the same run (the ratio), on 1 and 2 threads, float. Norms report GB/s against the
-// ≈ 16 GB/s triad (PERFORMANCE.md): forward moves 2 tensors (read x, write y), forward+backward about 7.
+// ≈ 16 GB/s triad (docs/PERFORMANCE.md): forward moves 2 tensors (read x, write y), forward+backward about 7.
 //
 //   bench_norm_attention [out.json]
 #include <cmath>

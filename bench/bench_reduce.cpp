@@ -1,4 +1,4 @@
-// Reductions and shape ops: GB/s against the ≈ 16 GB/s triad (PERFORMANCE.md), each next to a plain serial loop
+// Reductions and shape ops: GB/s against the ≈ 16 GB/s triad (docs/PERFORMANCE.md), each next to a plain serial loop
 // over the same buffer measured in the same run (the ratio), on 1 and 2 threads.
 //
 //   bench_reduce [out.json]

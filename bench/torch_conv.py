@@ -4,7 +4,7 @@
 Usage:  python3 bench/torch_conv.py [bench_conv.json] [--threads 2] [--filter SUBSTRING] [--json out.json] [--cpu]
 
 Times forward and forward+backward (median after warm-up, like bench_util.hpp) with torch.set_num_threads(N)
-(2 by default, as PERFORMANCE.md's peer figures). Given bench_conv's JSON it prints, per case, the ratio
+(2 by default, as docs/PERFORMANCE.md's peer figures). Given bench_conv's JSON it prints, per case, the ratio
 torch_time / gatedrccb_time for the rows with the same name and thread count (> 1: gatedrccb is faster).
 Run it right after bench_conv on the same machine; absolute times drift by ±30 % on the shared 2-core box.
 --cpu: 1 thread, timed by the thread's CPU clock, to compare with `bench_conv out.json "" --cpu` when the box is

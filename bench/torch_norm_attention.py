@@ -19,7 +19,7 @@ from torch_conv import load_ours, time_it, write_rows  # the same timing and JSO
 
 
 def linear_attention(q, k, v):
-    # LoFTR's LinearAttention (reference/crestereo.md §1.5): phi = elu + 1, values scaled by 1/S and back.
+    # LoFTR's LinearAttention (docs/CRESTEREO.md): phi = elu + 1, values scaled by 1/S and back.
     Q, K = F.elu(q) + 1, F.elu(k) + 1
     S = v.size(1)
     values = v / S

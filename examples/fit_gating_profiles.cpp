@@ -1,5 +1,5 @@
-// Refits the analytic gating model (imaging/gating.hpp) to the measured profile samples of reference/gated.md
-// §1.2 (3–100 m) and prints the numbers stored as GatingConfig::defaults(), their RMS error and the crossovers of
+// Refits the analytic gating model (imaging/gating.hpp) to the measured profile samples of docs/GATED.md
+// (3–100 m) and prints the numbers stored as GatingConfig::defaults(), their RMS error and the crossovers of
 // the brightest slice. Usage: fit_gating_profiles [rect|gauss]
 #include <cstdio>
 #include <cstring>

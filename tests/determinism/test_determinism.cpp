@@ -1,4 +1,4 @@
-// Bitwise-identical results for 1 and 2 threads (ARCHITECTURE.md: block boundaries depend only on the sizes).
+// Bitwise-identical results for 1 and 2 threads (docs/ARCHITECTURE.md: block boundaries depend only on the sizes).
 // A small network-like computation with its backward: linear (tiled GEMM), a chain of elementwise ops, a plain
 // matmul, a batched matmul of many small products (blocks of whole products), softmax, and sums/means over dims
 // and in full. The sizes are chosen so that parallel_for really cuts the work into several blocks, and the test

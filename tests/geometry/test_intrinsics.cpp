@@ -19,7 +19,7 @@ using TD = Tensor<double>;
 using TF = Tensor<float>;
 
 namespace {
-// The Gated Stereo left camera (reference/gated.md §3.4).
+// The Gated Stereo left camera (docs/GATED.md, "Calibration files").
 const geo::Intrinsics kLeft(2327.21974, 2321.645198, 668.001905, 261.468935, 1280, 720);
 const geo::Distortion kLeftD = geo::Distortion::from_vector({0.299878, -0.841031, -0.001465, 0.004877, 0});
 }  // namespace
@@ -128,7 +128,7 @@ TEST_CASE("depth <-> disparity") {
   TD z = TD::from_vector({4}, {3, 160, 0, -1});
   auto d = geo::disparity_from_depth(z, f, b).to_vector();
   // rtol 1e-3: the document's values are rounded to 3-4 digits (f·b/z itself is checked by the round trip).
-  CHECK_CLOSE(d[0], 611.0, 1e-3);  // reference/gated.md: about 611 px at 3 m
+  CHECK_CLOSE(d[0], 611.0, 1e-3);  // docs/GATED.md: about 611 px at 3 m
   CHECK_CLOSE(d[1], 11.46, 1e-3);  // and 11.5 px at 160 m
   CHECK(d[2] == 0);
   CHECK(d[3] == 0);

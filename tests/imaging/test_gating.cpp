@@ -1,4 +1,4 @@
-// imaging/gating.hpp + gated_image.hpp: the fitted defaults against the measured samples, the crossovers IMAGING.md
+// imaging/gating.hpp + gated_image.hpp: the fitted defaults against the measured samples, the crossovers docs/IMAGING.md
 // requires, value ranges over 0–250 m, dC/dz against central differences, the Tensor ops' gradients, errors.
 #include <doctest/doctest.h>
 
@@ -29,7 +29,7 @@ TEST_CASE("defaults: brightest slice 0->1 at 18.2 +- 1.5 m and 1->2 at 73.9 +- 3
   CHECK(brightest_slice(c, 95) == 2);
 }
 
-TEST_CASE("defaults follow the measured samples of reference/gated.md §1.2 (RMS as documented)") {
+TEST_CASE("defaults follow the measured samples of docs/GATED.md (RMS as documented)") {
   const GatingConfig c = GatingConfig::defaults();
   double e = 0;
   for (size_t k = 0; k < 3; ++k)

@@ -1,4 +1,4 @@
-// MS-CAM, AFF, iAFF (reference/mpvit_aff.md part B): open-aff's state_dict names, parameter count, hand-computed
+// MS-CAM, AFF, iAFF (docs/MPVIT.md part B): open-aff's state_dict names, parameter count, hand-computed
 // gates, the gate against a composition of functional ops, the doubled form, iAFF's separate second global
 // branch, the norm choices (batch needs N > 1 in training), gradients for inputs and parameters.
 #include <doctest/doctest.h>

@@ -1,5 +1,5 @@
 #pragma once
-// Direct, loop-by-loop statements of reference/crestereo.md §2 and §4 (NCHW, double, no engine ops): the
+// Direct, loop-by-loop statements of docs/CRESTEREO.md's correlation and upsampling (NCHW, double, no engine ops): the
 // independent oracles the fused kernels and the composed references are both checked against.
 #include <cmath>
 #include <vector>

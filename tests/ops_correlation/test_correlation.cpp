@@ -1,5 +1,5 @@
 // group_correlation: agreement with the direct oracle and with the composed reference (1e-12 relative in double,
-// exact on small integers with dyadic flows), the CREStereo checks of reference/crestereo.md §8, gradients of
+// exact on small integers with dyadic flows), the CREStereo parity checks of docs/CRESTEREO.md, gradients of
 // every input in both modes, determinism across thread counts, bad arguments.
 #include <doctest/doctest.h>
 

@@ -1,5 +1,5 @@
 #pragma once
-// Reader for the Gated2Depth layout (reference/gated.md §3.1; DENSE download of gruberto/Gated2Depth):
+// Reader for the Gated2Depth layout (docs/GATED.md "Gated2Depth"; DENSE download of gruberto/Gated2Depth):
 //   ROOT/data/real/gated{0,1,2}_10bit/<id>.png          16-bit PNG holding 10-bit values 0..1023 (720×1280)
 //   ROOT/data/real/depth_hdl64_gated_compressed/<id>.npz  key arr_0, float32 720×1280 z-depth [m], 0 = no point
 //   ROOT/data/sim/{gated{0,1,2}_10bit, depth_compressed}  the synthetic (GTA V) part, dense depth

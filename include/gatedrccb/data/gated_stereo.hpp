@@ -1,5 +1,5 @@
 #pragma once
-// Reader for the Gated Stereo layout as far as it is known (reference/gated.md §3.4, from the stewal-commits forks;
+// Reader for the Gated Stereo layout as far as it is known (docs/GATED.md "Gated Stereo", from the stewal-commits forks;
 // the public layout is unverified). One folder per recording, named by its start time:
 //   ROOT/<rec>/framegrabber/{left,right}/bwv/type{6,7,8,9,10}/image_raw/<5-digit idx>*.tiff   16-bit TIFF, 10-bit
 //   ROOT/<rec>/framegrabber/left/lidar_vls128_projected/<idx>*.npz     arr_0 720×1280 z-depth [m] in the left view

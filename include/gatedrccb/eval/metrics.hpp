@@ -1,5 +1,5 @@
 #pragma once
-// Depth metrics of the gated-depth literature, exactly as IMAGING.md ("Evaluation") and reference/gated.md §4 state
+// Depth metrics of the gated-depth literature, exactly as docs/IMAGING.md ("Evaluation") and docs/GATED.md state
 // them. For a prediction p and a ground truth g (metres) over the points that count:
 //   RMSE = sqrt(mean((p - g)^2)) [m],  MAE = mean(|p - g|) [m],  ARD = mean(|p - g| / g) (a fraction, not %),
 //   δ_i  = 100 · mean(max(p/g, g/p) < 1.25^i) [%], i = 1, 2, 3.

@@ -1,7 +1,7 @@
 #pragma once
 // Depth <-> disparity of a rectified stereo pair: z = f·b / d and d = f·b / z (f in pixels, b in metres), the same
 // map both ways. Non-positive inputs are invalid in both (0 marks missing LiDAR depth or disparity in the datasets,
-// reference/gated.md) and map to 0 with gradient 0 instead of to ±Inf; NaN passes through. Differentiable.
+// docs/GATED.md) and map to 0 with gradient 0 instead of to ±Inf; NaN passes through. Differentiable.
 #include "../ops/kernels.hpp"
 
 namespace gatedrccb {

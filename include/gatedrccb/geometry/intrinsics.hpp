@@ -1,6 +1,6 @@
 #pragma once
 // Pinhole intrinsics and the plumb-bob (Brown–Conrady) distortion of ROS CameraInfo calibrations
-// (reference/gated.md §3.5: K (9), D = (k1, k2, p1, p2, k3), R (9), P (12)).
+// (docs/GATED.md, "Calibration files": K (9), D = (k1, k2, p1, p2, k3), R (9), P (12)).
 // Pixel convention everywhere in geometry/: pixel centres at integer coordinates, u = column, v = row, so a pixel
 // covers [u - 0.5, u + 0.5]. Resizing an image by s (interpolate with align_corners = false, or area resizing) maps
 // u to (u + 0.5) s - 0.5, hence fx' = s fx, cx' = (cx + 0.5) s - 0.5; cropping shifts (cx, cy) by the crop offset.

@@ -1,5 +1,5 @@
 #pragma once
-// SE(3) for batches of poses (API.md "Geometry"): poses are N×4×4 tensors, T_a_b maps points in frame b to frame a
+// SE(3) for batches of poses (docs/API.md, "Geometry"): poses are N×4×4 tensors, T_a_b maps points in frame b to frame a
 // (p_a = R p_b + t). Twists are xi = (omega, upsilon), N×6, omega the rotation vector (axis × angle θ).
 //   pose_from_axis_angle(omega N×3, t N×3): R = exp([omega]x) (Rodrigues), translation t as given (PoseNet's
 //     (omega, t) output, the CSM's relative pose between the RCCB and gated views).

@@ -1,5 +1,5 @@
 #pragma once
-// The gated image formation of IMAGING.md as differentiable Tensor ops (the reconstruction loss uses them):
+// The gated image formation of docs/IMAGING.md as differentiable Tensor ops (the reconstruction loss uses them):
 //   gating_profiles(z)              : N×1×H×W depth [m] -> N×3×H×W C_k(z)            (d/dz)
 //   gated_image(z, α, Λ)            : I_k = clip(α·C_k(z) + Λ + D_k, 0, 1), N×3×H×W   (d/dz, d/dα, d/dΛ)
 // z, α and Λ are N×1×H×W (Λ may also be N×3×H×W, one ambient per slice). The clip's gradient is 1 strictly inside
@@ -67,7 +67,7 @@ Tensor<T> gating_profiles(const Tensor<T>& depth, const GatingConfig& cfg = Gati
   return out;
 }
 
-// I_k = clip(α·C_k(z) + Λ + D_k, 0, 1) (IMAGING.md's one convention), N×3×H×W; differentiable in z, α, Λ.
+// I_k = clip(α·C_k(z) + Λ + D_k, 0, 1) (docs/IMAGING.md's one convention), N×3×H×W; differentiable in z, α, Λ.
 template <class T>
 Tensor<T> gated_image(const Tensor<T>& depth, const Tensor<T>& albedo, const Tensor<T>& ambient,
                       const GatingConfig& cfg = GatingConfig::defaults()) {

@@ -7,11 +7,11 @@
 // with corners r−w_p, r, r+w_g−w_p, r+w_g (normalised to a plateau of 1). z0 (1 m) keeps 1/z² finite at z → 0;
 // it changes C by < 11 % at 3 m and < 0.01 % beyond 100 m. σ = 0 in clear air; fog raises it (σ in 1/m).
 //
-// Units (IMAGING.md, the project's one convention): C_k is in normalised intensity (DN/1023) per unit NIR albedo α,
+// Units (docs/IMAGING.md, the project's one convention): C_k is in normalised intensity (DN/1023) per unit NIR albedo α,
 // so I_k = clip(α·C_k(z) + Λ + D_k, 0, 1). Gated2Gated's measured profiles are in DN per unit of its "2·albedo"
-// (reference/gated.md §1.3), i.e. C_k^here = 2·C_k^DN / 1023: kDnToUnit converts.
+// (docs/GATED.md, "Gated2Gated's forward model"), i.e. C_k^here = 2·C_k^DN / 1023: kDnToUnit converts.
 //
-// Defaults: fitted to the measured profile samples of reference/gated.md §1.2 between 3 and 100 m by
+// Defaults: fitted to the measured profile samples of docs/GATED.md between 3 and 100 m by
 // imaging/gating_fit.hpp (Nelder-Mead on the squared error in DN, see there); reproduce with
 // `build/examples/fit_gating_profiles`. Behaviour past 100 m (where no measurement exists): slice 0 is closed
 // (from 56.9 m), slice 1 falls linearly (in z²·C) to 0 at 147.4 m, slice 2 is on its plateau until 116.5 m and its
@@ -49,7 +49,7 @@ struct GatingConfig {
   PulseShape pulse = PulseShape::rectangular;
   double z0 = 1.0;     // near-range regulariser of the 1/z² fall-off [m]
   double sigma = 0.0;  // atmospheric attenuation [1/m]; β = exp(−2σz)/(z²+z0²)
-  // Dark levels D_k in normalised units (87, 70, 87 DN, reference/gated.md §1.1).
+  // Dark levels D_k in normalised units (87, 70, 87 DN, docs/GATED.md).
   std::array<double, kNumSlices> dark = {87.0 / 1023.0, 70.0 / 1023.0, 87.0 / 1023.0};
   // Measured alternative: when set, C_k(z) = kDnToUnit · Σ_i cheb[k][i]·T_i(clamp(z, 0.1, 100)) (then × exp(−2σz)).
   bool use_chebyshev = false;
@@ -79,7 +79,7 @@ struct GatingConfig {
 };
 
 // Fitted by imaging/gating_fit.hpp (fit_gating_defaults, rectangular pulse, z0 = 1 m, σ = 0, with the crossover
-// penalty) to reference/gated.md §1.2, 3–100 m. Reproduce: build/examples/fit_gating_profiles (prints these).
+// penalty) to docs/GATED.md's measured profiles, 3–100 m. Reproduce: build/examples/fit_gating_profiles (prints these).
 // RMS error over the 42 samples: 71.6 DN (slice 0: 28.3, slice 1: 120.6, slice 2: 7.5 DN; the trapezoid's linear
 // rising edge cannot follow slice 1's convex rise over 3–50 m). Brightest slice 0→1 at 18.95 m, 1→2 at 72.40 m.
 // (A Gaussian pulse fits to 50.0 DN RMS but leaves slice 2's gate open for ever; see SIMULATOR.md.)

@@ -1,6 +1,6 @@
 #pragma once
 // Fitting the analytic gating model (imaging/gating.hpp) to measured range-intensity profiles: the samples of
-// Gated2Gated's measured degree-6 Chebyshev profiles (reference/gated.md §1.2, 3–100 m, the only range where the
+// Gated2Gated's measured degree-6 Chebyshev profiles (docs/GATED.md "Measured profiles", 3–100 m, the only range where the
 // measurement means anything), by Nelder-Mead on the squared error in DN, per slice, with deterministic restarts.
 // The defaults in gating.hpp are this routine's output; examples/fit_gating_profiles.cpp prints them.
 #include <algorithm>
@@ -13,7 +13,7 @@
 
 namespace gatedrccb::imaging {
 
-// reference/gated.md §1.2: z [m] and C_k(z) in DN per (2·albedo), slices 0, 1, 2.
+// docs/GATED.md, "Measured profiles": z [m] and C_k(z) in DN per (2·albedo), slices 0, 1, 2.
 inline constexpr std::array<double, 14> kMeasuredZ = {3, 5, 10, 15, 20, 25, 30, 40, 50, 60, 70, 80, 90, 100};
 inline constexpr std::array<std::array<double, 14>, 3> kMeasuredC = {{
     {2049.9, 1723.3, 1116.5, 729.3, 484.9, 329.7, 227.8, 104.5, 34.2, 1.6, -1.5, 3.3, -3.5, 13.6},
@@ -95,7 +95,7 @@ inline double profile_crossing(const GatingConfig& c, int a, int b, double lo, d
 }
 
 // Joint refinement of all 12 parameters: squared error in DN plus a penalty that keeps the brightest-slice
-// crossovers within ±0.75 m of the measured 18.2 m and ±1.5 m of 73.9 m (half the tolerances IMAGING.md allows).
+// crossovers within ±0.75 m of the measured 18.2 m and ±1.5 m of 73.9 m (half the tolerances docs/IMAGING.md allows).
 inline void refine_with_crossovers(GatingFit& fit, double weight, int iters) {
   const GatingConfig base = fit.config;
   auto unpack = [&](const std::vector<double>& p) {
@@ -149,7 +149,7 @@ inline GatingFit fit_gating_defaults(PulseShape shape = PulseShape::rectangular,
                                      int restarts = 24, int iters = 3000) {
   GatingFit out;
   out.config.pulse = shape;
-  // Starting points read off z²·C_k (reference/gated.md §1.2: z²C peaks near 27 m, 60 m; slice 2 still rising).
+  // Starting points read off z²·C_k (docs/GATED.md: z²C peaks near 27 m, 60 m; slice 2 still rising).
   const std::array<std::array<double, 4>, 3> init = {{{2.1e5, 25, 35, 25}, {8.0e5, 45, 55, 45}, {1.8e6, 95, 100, 55}}};
   double total = 0;
   for (int k = 0; k < 3; ++k) {

@@ -1,5 +1,5 @@
 #pragma once
-// Procedural driving scenes for the simulator (IMAGING.md "The simulator"): a straight road with lanes and lane
+// Procedural driving scenes for the simulator (docs/IMAGING.md, "The simulator"): a straight road with lanes and lane
 // markings, kerbs, terrain, guard rails, buildings, street-light poles, signs, trees, vehicles, pedestrians and
 // "lost cargo" (boxes and tyres lying on the road 50–200 m ahead, the paper's application), sky at infinity.
 // Everything is drawn from one Generator (sequential draws, so a seed gives one scene whatever the thread count).
@@ -17,7 +17,7 @@
 
 namespace gatedrccb::imaging {
 
-// The semantic classes written to the class map (uint8 values). IMAGING.md lists road ... sky; terrain (the ground
+// The semantic classes written to the class map (uint8 values). docs/IMAGING.md lists road ... sky; terrain (the ground
 // beside the road) is one more, since every pixel must have a class.
 enum class SemanticClass : uint8_t {
   road = 0, marking, kerb, rail, building, pole, sign, tree, vehicle, pedestrian, cargo, sky, terrain, count

@@ -1,5 +1,5 @@
 #pragma once
-// Sensor models of the simulator (IMAGING.md): the 10-bit gated imager (active slices and passive HDR captures,
+// Sensor models of the simulator (docs/IMAGING.md): the 10-bit gated imager (active slices and passive HDR captures,
 // Poisson shot + Gaussian read noise, dark level, saturation) and the RCCB camera (R/C/B responses with NIR
 // leakage, HDR, global tone mapping, noise, raw RCCB mosaic and a bilinear demosaicing step).
 // Noise is drawn from Generator::block(pixel index) only, so it does not depend on the thread that shades a pixel.

@@ -1,18 +1,18 @@
 #pragma once
-// The simulator (IMAGING.md "The simulator"): renders one procedural scene (scene.hpp) with the paper's four-camera
+// The simulator (docs/IMAGING.md, docs/SIMULATOR.md): renders one procedural scene (scene.hpp) with the paper's four-camera
 // rig by ray casting — gated stereo (3 active slices + 2 passive HDR captures, 10-bit), RCCB stereo (3× the gated
 // resolution, tone-mapped R/C/B and optionally the raw mosaic), exact depth and semantic classes in the left gated
 // view, a sparse VLS-128-like LiDAR scan and an accumulated dense LiDAR map projected into the left gated view.
 //
 // Rig (defaults at --scale 1): gated 1280×720 with the Gated Stereo rectified intrinsics (f = 2401.08 px,
-// c = (703.05, 263.59), reference/gated.md §3.4); RCCB 3840×2160, the same field of view (f, c × 3); both stereo
+// c = (703.05, 263.59), docs/GATED.md); RCCB 3840×2160, the same field of view (f, c × 3); both stereo
 // baselines 0.76 m; the gated rig 1.1 m above the road, the RCCB rig 0.1 m above it; the LiDAR on the roof,
 // 0.8 m above and 0.5 m behind the gated camera. All cameras look along +z (rectified, no rotation).
 // Time: the gated frame is captured at t = 0; the RCCB frame t_off later (0–20 ms, the paper §3.2), so with ego
 // speed v the RCCB rig has moved by v·t_off along +z (scene is static): X_{c→g} at capture = nominal + v·t_off.
 //
 // Units: radiance in arbitrary linear units (Lambertian L = ρ·E/π; the sun gives E = π, so a sunlit white
-// surface facing the sun has L = 1). Gated intensities follow IMAGING.md's convention (gated_image.hpp).
+// surface facing the sun has L = 1). Gated intensities follow docs/IMAGING.md's convention (gated_image.hpp).
 // Determinism: the scene comes from Generator(seed).split(frame) (sequential draws); every pixel's noise from
 // block(index) of a per-capture stream; rows are rendered in parallel blocks that only write their own rows, and
 // the RCCB exposure statistic is summed per row and combined in row order. Same seed -> identical bytes for any

@@ -1,5 +1,5 @@
 #pragma once
-// Whole-file reading and atomic writing for the io/ layer (ARCHITECTURE.md: a bad or interrupted write never
+// Whole-file reading and atomic writing for the io/ layer (docs/ARCHITECTURE.md: a bad or interrupted write never
 // leaves a partial file in place of a good one). write_file_atomic writes a temporary file in the same folder,
 // flushes and closes it, then renames it over `path` (rename is atomic on POSIX within one filesystem).
 #include <cerrno>

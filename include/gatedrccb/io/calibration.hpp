@@ -1,5 +1,5 @@
 #pragma once
-// Calibration JSON (reference/gated.md §3.5) through nlohmann_json: ROS sensor_msgs/CameraInfo fields per camera
+// Calibration JSON (docs/GATED.md, "Calibration files") through nlohmann_json: ROS sensor_msgs/CameraInfo fields per camera
 // (K 9, D 5, R 9, P 12, width, height, distortion_model, binning, roi, header), extrinsics as tf entries
 // (parent frame_id, child_frame_id, translation {x,y,z} [m], rotation {x,y,z,w}; ROS semantics: the child's pose
 // in the parent frame), and an open "extra" object (this project stores the gating parameters and capture timing

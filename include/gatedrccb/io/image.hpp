@@ -1,6 +1,6 @@
 #pragma once
-// Image files as C×H×W tensors (API.md "Files"): load_image<T>(path) reads 8- and 16-bit PNG and JPEG through stb
-// and 8/16-bit TIFF through libtiff (the Gated Stereo raw frames, reference/gated.md §3.4); save_png8 through stb,
+// Image files as C×H×W tensors (docs/API.md, "Files"): load_image<T>(path) reads 8- and 16-bit PNG and JPEG through stb
+// and 8/16-bit TIFF through libtiff (the Gated Stereo raw frames, docs/GATED.md); save_png8 through stb,
 // save_png16 through libpng (stb cannot write 16 bits), save_tiff16 through libtiff.
 //
 // Values are the stored integers, unscaled: 0..255 for 8-bit files, 0..65535 for 16-bit ones (a 10-bit gated

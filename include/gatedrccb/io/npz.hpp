@@ -1,6 +1,6 @@
 #pragma once
 // NumPy .npz archives (the LiDAR depth maps of Gated2Depth, Gated2Gated, SeeingThroughFog and Gated Stereo:
-// key "arr_0", float32 720×1280 metres; reference/gated.md §3). An .npz is a ZIP file of .npy members, stored
+// key "arr_0", float32 720×1280 metres; docs/GATED.md). An .npz is a ZIP file of .npy members, stored
 // (method 0) or deflated (method 8, np.savez_compressed). The reader trusts only the central directory for sizes
 // and methods (np.savez writes ZIP64 local headers with 0xFFFFFFFF sizes), validates every offset and length
 // against the file before reading, bounds the decompressed size (2 GiB, and deflate's 1032:1 ratio, before any

@@ -1,5 +1,5 @@
 #pragma once
-// Channel attention of "Attentional Feature Fusion" (Dai et al., WACV 2021; reference/mpvit_aff.md part B):
+// Channel attention of "Attentional Feature Fusion" (Dai et al., WACV 2021; docs/MPVIT.md part B):
 //
 //   MSCAM(channels, r = 4): the gate M(X) = sigmoid(L(X) ⊕ g(X)), N×C×H×W, where
 //     local branch  L = 1×1 conv C→C' · norm · ReLU · 1×1 conv C'→C · norm          (keeps H×W)

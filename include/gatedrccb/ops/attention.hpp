@@ -1,10 +1,10 @@
 #pragma once
-// Attention primitives, each one fused op with its own backward (ARCHITECTURE.md, "Fused kernels").
+// Attention primitives, each one fused op with its own backward (docs/ARCHITECTURE.md, "Fused kernels").
 //
 // scaled_dot_product_attention(q, k, v): q B×L×E, k B×S×E, v B×S×Ev for any leading batch dims B (PyTorch 2's
 //   layout N×H×L×E): out = softmax(q kᵀ / sqrt(E)) v, B×L×Ev. No mask, no dropout.
 //
-// linear_attention(q, k, v): LoFTR's linear attention (Katharopoulos et al.; reference/crestereo.md §1.5) in
+// linear_attention(q, k, v): LoFTR's linear attention (Katharopoulos et al.; docs/CRESTEREO.md) in
 //   LoFTR's layout, q N×L×H×D, k N×S×H×D, v N×S×H×Dv -> N×L×H×Dv. With φ(t) = elu(t) + 1, per sample and head:
 //     v' = v / S,  KV = Σ_s φ(k_s) ⊗ v'_s  (D×Dv),  Z_l = 1 / (φ(q_l) · Σ_s φ(k_s) + 1e-6),
 //     out_l = (φ(q_l)ᵀ KV) · Z_l · S.

@@ -1,6 +1,6 @@
 #pragma once
 // convex_upsample(flow N×C×H×W, mask N×(9·f·f)×H×W, f) -> N×C×(f·H)×(f·W): RAFT/CREStereo convex upsampling
-// (reference/crestereo.md §4), fused. Mask channel k·f² + i·f + j holds the logit of 3×3 neighbour k (row-major,
+// (docs/CRESTEREO.md, "Convex upsampling"), fused. Mask channel k·f² + i·f + j holds the logit of 3×3 neighbour k (row-major,
 // top-left first) for sub-pixel (i, j); a softmax over k gives convex weights, and
 //   out(c, f·y + i, f·x + j) = Σ_k softmax_k(y, x, i, j) · f·flow(c, y + k/3 - 1, x + k%3 - 1),
 // with neighbours outside the map counting as zero flow (unfold with zero padding), so a constant flow c comes out

@@ -1,5 +1,5 @@
 #pragma once
-// group_correlation: CREStereo's adaptive group correlation lookup (AGCL, reference/crestereo.md §2), fused.
+// group_correlation: CREStereo's adaptive group correlation lookup (AGCL, docs/CRESTEREO.md), fused.
 //
 //   left N×C×H×W, right N×C×H_r×W_r, flow N×2×H×W (x, y in pixels: where in `right` pixel p matches),
 //   offsets N×2K×H×W or undefined (channel 2k = x, 2k+1 = y of candidate k), window rows×cols (odd) with dilation.

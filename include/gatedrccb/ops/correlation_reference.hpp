@@ -2,7 +2,7 @@
 // Composed references for the fused CREStereo kernels, written only with the engine's own differentiable ops
 // (grid_sample, pad, *, mean, reshape, narrow, stack, permute, softmax, unfold): the test oracle of
 // group_correlation and convex_upsample, and the baseline the benchmark measures their speed-up against. They
-// follow reference/crestereo.md §2 and §4 step by step, the way the PyTorch port composes them:
+// follow docs/CRESTEREO.md ("Adaptive group correlation", "Convex upsampling") step by step, the way the PyTorch port composes them:
 //   Sample:        per candidate k, grid_sample(right, p + flow + shift_k + offset_k; align_corners = true, zeros),
 //                  times left, mean over each group's channels; stack over k.
 //   WarpThenShift: warp right by the flow once, pad the warped map by edge replication, crop the K shifted windows.

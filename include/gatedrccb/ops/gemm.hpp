@@ -1,5 +1,5 @@
 #pragma once
-// The library's one GEMM, deterministic for any thread count (ARCHITECTURE.md, core decisions).
+// The library's one GEMM, deterministic for any thread count (docs/ARCHITECTURE.md, "Threads and determinism").
 //
 //   C = alpha * op(A) * op(B) + beta * C,   op(X) = X or X^T,   all matrices ROW-MAJOR:
 //   op(A) is m×k, op(B) is k×n, C is m×n. Element (i, j) of a stored matrix X lives at x[i * ldx + j].

@@ -6,7 +6,7 @@
 //   for each KC-deep slice of k: pack op(B) slice into NR-wide panels, for each MC-high block of rows: pack
 //   op(A) into MR-high panels, then a 12×32 register micro-kernel (24 zmm accumulators) per panel pair.
 // The sum over k for an element runs in fixed KC slices in index order, so its rounding depends only on k — never
-// on the tile it belongs to or on the thread count (ARCHITECTURE.md determinism rule).
+// on the tile it belongs to or on the thread count (docs/ARCHITECTURE.md, "Threads and determinism").
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>

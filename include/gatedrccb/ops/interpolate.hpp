@@ -1,5 +1,5 @@
 #pragma once
-// interpolate (torch.nn.functional.interpolate with `size`, no scale_factor: API.md deviation) on N×C×H×W.
+// interpolate (torch.nn.functional.interpolate with `size`, no scale_factor: a deviation, docs/API.md) on N×C×H×W.
 // Source coordinates exactly as PyTorch 1.13 on the CPU:
 //  * Nearest: src = min(floor(dst · (in/out)), in - 1) with the scale in float (out == in: identity; out == 2·in:
 //    dst / 2); align_corners must be false.

@@ -4,7 +4,7 @@
 // kSumBlock elements (boundaries from the size only), sums each block with a fixed lane order, and adds the block
 // partials in block order; a reduction over dims uses reduce_dims_fast (reduce_kernels.hpp), whose order of
 // operations per output depends only on the shape.
-// Deviation from PyTorch (API.md): an empty dims list throws instead of reducing everything. (A braced `{}` as the
+// Deviation from PyTorch (docs/API.md): an empty dims list throws instead of reducing everything. (A braced `{}` as the
 // dims argument selects the one-dim overload with dim 0, as C++ overload rules go: pass std::vector<int64_t>{}.)
 #include <cmath>
 #include <limits>
