@@ -11,7 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include <gatedrccb/data/own_layout.hpp>
+#include <gatedrccb/data/own_layout_writer.hpp>
 #include <gatedrccb/eval/metrics.hpp>
 #include <gatedrccb/imaging/ratio_depth.hpp>
 #include <gatedrccb/imaging/simulator.hpp>

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include <gatedrccb/core/parallel.hpp>
-#include <gatedrccb/data/own_layout.hpp>
+#include <gatedrccb/data/own_layout_writer.hpp>
 #include <gatedrccb/imaging/simulator.hpp>
 
 #include "commands.hpp"

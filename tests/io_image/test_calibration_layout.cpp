@@ -6,6 +6,7 @@
 #include <string>
 
 #include <gatedrccb/data/own_layout.hpp>
+#include <gatedrccb/data/own_layout_writer.hpp>
 #include <gatedrccb/io/calibration.hpp>
 #include <gatedrccb/io/npy.hpp>
 #include <gatedrccb/io/safetensors.hpp>
