@@ -23,7 +23,7 @@
 // C products in channel order in one lane, like the direct kernel, but over C terms instead of C·taps.
 // Accuracy: the filter transform is computed in double and rounded once; the input and output transforms combine
 // 4-8 values in fp32. tests/ops_conv/test_conv2d_winograd.cpp checks both against a double reference (measured
-// max abs errors are in bench/README.md: below the direct kernel's for 3×3, 2-6× it for F(4, 5)).
+// max abs errors are in bench/conv.md: below the direct kernel's for 3×3, 2-6× it for F(4, 5)).
 #include <algorithm>
 #include <cstdint>
 
@@ -51,8 +51,8 @@ inline __mmask16 winograd_row_mask(int64_t off, int64_t W) {
 
 // Software prefetches of the line at p + off floats (the same place in the next channel's plane, which the driver
 // visits next): short row segments of C planes in turn are no stream the hardware prefetchers follow, and
-// without them the transforms stalled on L3 (A/B against the implicit GEMM, 2 threads, forward / input gradient:
-// 3×3 64→64 at 1/2 1.32 → 1.65, 128→128 at 1/4 1.60 → 1.81, stride-2 64→96 at 1/2 1.27 → 1.43 / 1.07 → 1.55). The address is formed as an integer (off may lead past the tensor, where a
+// without them the transforms stalled on L3 (figures: bench/conv.md, "Notes moved from the headers").
+// The address is formed as an integer (off may lead past the tensor, where a
 // prefetch is harmless but pointer arithmetic is not).
 inline void winograd_prefetch(const float* p, int64_t off) {
   _mm_prefetch(reinterpret_cast<const char*>(reinterpret_cast<uintptr_t>(p) + uintptr_t(off) * sizeof(float)),

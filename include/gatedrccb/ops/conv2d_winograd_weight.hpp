@@ -20,9 +20,8 @@ namespace detail {
 
 // Where the forward's scheme applies (winograd_scheme_ok) and with >= 96 channels each way: the transformed
 // operands are 4× gY's and x's size and go through L3 (block by block), which at 64 channels costs what the FMAs
-// save (A/B against the outer-product kernel, 2 threads: 64→64 at 1/2 1.00-1.06×, 96→96 1.18-1.22×, 128→128
-// 1.27-1.34×, 256→192 1.47-1.54×; 1 thread 1.31×, 1.46×, 1.52-1.56×, 1.66×). Smaller blocks, 4× and 8×, ran
-// slower at 2 threads (0.5-0.9×): P's traffic per block grows, and so do the parallel regions.
+// save. Smaller blocks ran slower: P's traffic per block grows, and so do the parallel regions (figures:
+// bench/conv.md, "Notes moved from the headers").
 inline bool winograd_weight_ok(const ConvSpec& s) {
   return winograd_scheme_ok<WinogradF2x2K3x3>(s) && s.C >= 96 && s.Cout >= 96;
 }

@@ -9,12 +9,12 @@
 //   WarpThenShift: w = right warped by the flow (bilinear, zero outside), edge-replicated; q = clamp(p + shift_k)
 //                  on w (the 1/4-level "iterative" mode; offsets must be undefined; H_r×W_r = H×W).
 //
-// Memory layout (chosen by measurement: bench_correlation --layout; figures in bench/README.md). The kernels work
+// Memory layout (chosen by measurement: bench_correlation --layout; figures in bench/correlation.md). The kernels work
 // on a channels-last (N×P×C) copy of right; left is transposed one row at a time into a block-local buffer when
 // nothing is recorded, and copied channels-last in full when recording (the backward reads it at every pixel).
 // In NCHW every bilinear tap of one pixel is C loads H·W elements apart; the best NCHW variant (taps precomputed
-// per row and candidate, channel-outer loop over planes) measured 2.4× slower than this whole channels-last path
-// (C = 256, 96×128, 4 groups, 1×9 with offsets, 1 thread: 57 vs 24 ms CPU). Channels-last makes each tap one
+// per row and candidate, channel-outer loop over planes) measured 2.4× slower than this whole channels-last path.
+// Channels-last makes each tap one
 // contiguous C-vector, so the lookup is, per (pixel, candidate, group),
 //   out = (1/C_g) Σ_{c∈g} L[p,c] · (Σ_j w_j R[tap_j, c]),
 // with the left vector hot in L1 and consecutive pixels reusing the same right rows from L2. The transpose of
