@@ -76,6 +76,7 @@
 #if defined(GATEDRCCB_WITH_IO)
 #include "nn/state_dict.hpp"
 #include "optim/state_file.hpp"
+#include "data/camera.hpp"
 #include "data/gated2depth.hpp"
 #include "data/gated_stereo.hpp"
 #include "data/gating_json.hpp"

@@ -22,6 +22,7 @@
 #include "../io/calibration.hpp"
 #include "../io/image.hpp"
 #include "../io/npy.hpp"
+#include "camera.hpp"
 #include "gating_json.hpp"
 #include "own_layout.hpp"
 
@@ -62,9 +63,7 @@ inline Tensor<float> channel(const Tensor<float>& t, int64_t c) {
 // The rig's calibration (cameras as rectified pinholes, extrinsics in the left gated optical frame, gating).
 inline io::Calibration rig_calibration(const imaging::Rig& rig, const imaging::SimConfig& cfg) {
   io::Calibration c;
-  auto info = [](const imaging::CameraModel& m, double b) {
-    return io::CameraInfo::pinhole(m.name + "_optical", m.width, m.height, m.fx, m.fy, m.cx, m.cy, b);
-  };
+  auto info = [](const imaging::CameraModel& m, double b) { return camera_info_from_intrinsics(m.name + "_optical", m, b); };
   c.cameras["gated_left"] = info(rig.gated_left, 0);
   c.cameras["gated_right"] = info(rig.gated_right, rig.baseline_gated);
   c.cameras["rccb_left"] = info(rig.rccb_left, 0);

@@ -26,6 +26,7 @@
 
 #include "../core/parallel.hpp"
 #include "../core/tensor.hpp"
+#include "../geometry/intrinsics.hpp"
 #include "gating.hpp"
 #include "scene.hpp"
 #include "sensors.hpp"
@@ -33,14 +34,15 @@
 
 namespace gatedrccb::imaging {
 
-struct CameraModel {
+// A camera of the rig: its pinhole intrinsics are geometry's (K, the resize rule, project/backproject), plus a
+// name and where it sits in the world.
+struct CameraModel : geometry::Intrinsics {
   std::string name;
-  int64_t width = 0, height = 0;
-  double fx = 0, fy = 0, cx = 0, cy = 0;
-  Vec3 pos;  // optical centre in the world frame at t = 0 (axes: x right, y down, z forward)
+  Vec3 pos;  // optical centre in the world frame at t = 0 (world y is up; the optical frame's y is down)
   // Ray through pixel centre (col, row) from the camera at `pos + shift`.
   Ray ray(double col, double row, const Vec3& shift = {}) const {
-    const Vec3 d{(col - cx) / fx, -(row - cy) / fy, 1.0};
+    const auto p = backproject(col, row, 1.0);
+    const Vec3 d{p[0], -p[1], 1.0};
     return {pos + shift, d.normalized()};
   }
 };
@@ -51,14 +53,13 @@ struct Rig {
   double baseline_gated = 0.76, baseline_rccb = 0.76;
   double scale = 1.0;
 
-  static CameraModel scaled(std::string name, int64_t w, int64_t h, double f, double cx, double cy, double s, Vec3 pos) {
+  // The camera whose full-resolution intrinsics are `full`, at `s` times that resolution (rounded, at least 1
+  // pixel; fx, cx follow the rounded size, geometry::Intrinsics::resized).
+  static CameraModel scaled(std::string name, const geometry::Intrinsics& full, double s, Vec3 pos) {
     CameraModel c;
+    static_cast<geometry::Intrinsics&>(c) = full.resized(std::max<int64_t>(1, int64_t(std::lround(double(full.width) * s))),
+                                                         std::max<int64_t>(1, int64_t(std::lround(double(full.height) * s))));
     c.name = std::move(name);
-    c.width = std::max<int64_t>(1, int64_t(std::lround(double(w) * s)));
-    c.height = std::max<int64_t>(1, int64_t(std::lround(double(h) * s)));
-    const double sx = double(c.width) / double(w), sy = double(c.height) / double(h);
-    c.fx = f * sx, c.fy = f * sy;
-    c.cx = (cx + 0.5) * sx - 0.5, c.cy = (cy + 0.5) * sy - 0.5;
     c.pos = pos;
     return c;
   }
@@ -67,14 +68,15 @@ struct Rig {
     check(scale > 0 && scale <= 1.0, "Rig::make", "scale must be in (0, 1], got ", scale);
     Rig r;
     r.scale = scale;
-    const double f = 2401.082713, cx = 703.048393, cy = 263.593332;
+    const double f = 2401.082713;
+    const geometry::Intrinsics gated(f, f, 703.048393, 263.593332, 1280, 720);
+    const geometry::Intrinsics rccb = gated.scaled(3, 3);  // the same field of view at 3× the resolution
     const Vec3 gl{0, camera_height, 0};
-    r.gated_left = scaled("gated_left", 1280, 720, f, cx, cy, scale, gl);
-    r.gated_right = scaled("gated_right", 1280, 720, f, cx, cy, scale, gl + Vec3{r.baseline_gated, 0, 0});
+    r.gated_left = scaled("gated_left", gated, scale, gl);
+    r.gated_right = scaled("gated_right", gated, scale, gl + Vec3{r.baseline_gated, 0, 0});
     const Vec3 cl = gl + Vec3{0, 0.1, 0};
-    r.rccb_left = scaled("rccb_left", 3840, 2160, 3 * f, 3 * (cx + 0.5) - 0.5, 3 * (cy + 0.5) - 0.5, scale, cl);
-    r.rccb_right = scaled("rccb_right", 3840, 2160, 3 * f, 3 * (cx + 0.5) - 0.5, 3 * (cy + 0.5) - 0.5, scale,
-                          cl + Vec3{r.baseline_rccb, 0, 0});
+    r.rccb_left = scaled("rccb_left", rccb, scale, cl);
+    r.rccb_right = scaled("rccb_right", rccb, scale, cl + Vec3{r.baseline_rccb, 0, 0});
     r.lidar = gl + Vec3{0.38, 0.8, -0.5};
     return r;
   }
@@ -387,8 +389,8 @@ inline void render_lidar(const Scene& s, const Rig& rig, const SimConfig& cfg, c
       const Vec3 p = o + d * range;
       const double zc = p.z - cam.pos.z;
       if (zc < 1.0 || zc > maxr) continue;
-      const double u = cam.fx * (p.x - cam.pos.x) / zc + cam.cx, v = cam.fy * (-(p.y - cam.pos.y)) / zc + cam.cy;
-      const int64_t col = int64_t(std::lround(u)), row = int64_t(std::lround(v));
+      const auto uv = cam.project(p.x - cam.pos.x, -(p.y - cam.pos.y), zc);
+      const int64_t col = int64_t(std::lround(uv[0])), row = int64_t(std::lround(uv[1]));
       if (col < 0 || col >= W || row < 0 || row >= H) continue;
       const double zx = ex[row * W + col];
       if (!(zx > 0) || std::abs(zc - zx) > 0.01 * zx + 0.05) continue;
