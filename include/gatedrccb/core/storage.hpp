@@ -5,10 +5,9 @@
 // with transparent huge pages advised), and recently freed ones are kept in a bounded cache for the next buffer of
 // the same rounded size. Both are about this
 // project's VMs, where touching a fresh page is expensive: glibc serves large blocks with a fresh mmap and unmaps
-// them on free, so every such tensor page-faults all its 4 KiB pages again (~50 µs each measured here: a 64 MiB
-// add ran at 0.3 GB/s instead of 8); huge pages fault 512× less often but the kernel still zeroes 2 MiB per fault
-// (clear_page was 9 % of a correlation forward+backward at C = 256, 96×128, which allocates four 12.6 MB tensors
-// per call; below 4 MiB glibc's heap trimming made its 1.8 MB tensors fault again every call). A training loop
+// them on free, so every such tensor page-faults all its 4 KiB pages again; huge pages fault 512× less often but
+// the kernel still zeroes 2 MiB per fault, and below 4 MiB glibc's heap trimming makes blocks fault again every
+// call (the measurements: bench/reduce_elementwise.md, "Notes moved from the headers"). A training loop
 // allocates the same sizes every step, so reuse removes both costs. The cache holds at
 // most set_large_block_cache_limit() bytes (default 256 MiB, 0 under AddressSanitizer; 0 turns it off) and is
 // shared by all threads.
@@ -177,9 +176,15 @@ class Storage {
   const T* data() const { return data_; }
   int64_t size() const { return n_; }
 
+  // PyTorch's version counter, one per storage so every view of it shares it: each in-place writer of the library
+  // bumps it once per write, and autograd compares it with the value a node saved (autograd.hpp, save_versions).
+  uint64_t version() const { return version_; }
+  void bump_version() { ++version_; }
+
  private:
   T* data_ = nullptr;
   int64_t n_ = 0;
+  uint64_t version_ = 0;
   size_t cached_ = 0;  // rounded byte size of a block that goes back to the cache, else 0
 };
 

@@ -135,6 +135,11 @@ class Tensor {
   int64_t numel() const { return req("numel").numel; }
   bool is_contiguous() const { return req("is_contiguous").contiguous; }
   bool shares_storage(const Tensor& o) const { return defined() && o.defined() && impl_->storage == o.impl_->storage; }
+  // PyTorch's _version: how often the storage was written in place (shared by every view of it). Whoever writes
+  // through data() into a tensor that a graph may have saved (a parameter, a buffer) calls bump_version() once per
+  // write, so that a backward() needing the old value throws instead of using the new one.
+  int64_t version() const { return int64_t(req("version").storage->version()); }
+  void bump_version() const { req("bump_version").storage->bump_version(); }
 
   // Pointer to the first element of contiguous data; throws on a non-contiguous view (call contiguous() first).
   T* data() {

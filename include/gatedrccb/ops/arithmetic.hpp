@@ -50,6 +50,7 @@ Tensor<T> operator*(const Tensor<T>& a, const Tensor<T>& b) {
       return detail::Grads<T>{need[0] ? detail::sum_to_shape(detail::map2(g, sb, "mul", mul), sha) : Tensor<T>(),
                               need[1] ? detail::sum_to_shape(detail::map2(g, sa, "mul", mul), shb) : Tensor<T>()};
     });
+    autograd::save_versions(out, {sa, sb});
   }
   return out;
 }
@@ -71,6 +72,7 @@ Tensor<T> operator/(const Tensor<T>& a, const Tensor<T>& b) {
       }
       return detail::Grads<T>{ga, gb};
     });
+    autograd::save_versions(out, {sa, sb});
   }
   return out;
 }

@@ -22,7 +22,7 @@
 //    broadcast input value of each tap, read in place from the padded input copy (pointwise: from x itself);
 //    3×3 stride 1 where Winograd applies: F(2×2, 3×3) transposed, on the same kernel (conv2d_winograd_weight.hpp);
 //  * depthwise, stride 1: direct kernels holding a row chunk of outputs (or the 3×3 weight-gradient taps) in zmm.
-// Determinism (ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
+// Determinism (docs/ARCHITECTURE.md): blocks depend only on the sizes. The forward and the input gradient write disjoint
 // outputs per block; the weight gradient's blocks own disjoint outputs too, or (few taps over many positions) one
 // partial sum per position part, combined in part order; bias and depthwise weight gradients are computed per
 // channel by one block each.
@@ -1530,8 +1530,7 @@ bool use_avx512_backward_input(const ConvSpec& s, const T* gy, const T* w, T* gx
     // As forward convolutions the input gradients have C/groups output rows: with few (the stems' 3, convf1's 2)
     // the 8-row panels run mostly empty, where W_gᵀ · gY has (C/groups)·kh·kw rows. 1×1 (gY read in place, no
     // col2im either way) only with >= 192 output channels, where the GEMM path's packing of gY (C_out/groups rows
-    // per tile and chunk) costs most: A/B 1.14-1.25× on the head (128->256) and convc1 (36->256) at 64×128, 0.91-1.10
-    // with 64 or 128 output channels at 2 threads.
+    // per tile and chunk) costs most (figures: bench/conv.md, "Notes moved from the headers").
     const bool as_forward = !s.pointwise && s.Cg >= 32;
     const bool pointwise_as_forward = s.pointwise && s.Cg >= 32 && s.Coutg >= 192;
     if ((as_forward || pointwise_as_forward) && implicit_backward_input_ok(s))
@@ -1606,6 +1605,7 @@ Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Ten
       }
       return std::vector<Tensor<T>>{gx, gw, gb};
     });
+    autograd::save_versions(y, {xs, ws});
   }
   return y;
 }

@@ -195,6 +195,7 @@ Tensor<T> matmul(const Tensor<T>& a, const Tensor<T>& b) {
       }
       return std::vector<Tensor<T>>{ga, gb};
     });
+    autograd::save_versions(out, {sa, sb});
   }
   return out;
 }
@@ -262,6 +263,7 @@ Tensor<T> linear(const Tensor<T>& x, const Tensor<T>& weight, const Tensor<T>& b
                           }
                           return std::vector<Tensor<T>>{gx, gw, gbias};
                         });
+    autograd::save_versions(out, {sx, sw});
   }
   return out;
 }

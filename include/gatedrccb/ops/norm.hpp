@@ -1,5 +1,5 @@
 #pragma once
-// Normalisation ops with fused forward and backward kernels (API.md, "Vision"):
+// Normalisation ops with fused forward and backward kernels (docs/API.md, "Functional ops"):
 //   batch_norm(input N×C×*, running_mean C, running_var C, weight C, bias C, training, momentum, eps)
 //   instance_norm(input N×C×*, eps)                       (non-affine, no running stats: the networks' form)
 //   layer_norm(input *×normalized_shape, normalized_shape, weight, bias, eps)
@@ -138,7 +138,7 @@ struct NormLayout {
   int64_t count = 0;   // elements per group
   // Segment i of groups * parts, group-major, each group's segments in summation order: computed from the shape
   // (a list of them was a per-call heap block of 32 B per segment, which page-faulted again whenever glibc trimmed
-  // the heap; see bench/README.md, norms).
+  // the heap; see bench/norm_attention.md).
   enum class Kind { Batch, RowElem, RowChan } kind = Kind::Batch;
   int64_t C = 0, S = 0, K = 0, G = 1, Cg = 1, J = 0;
   int64_t size() const { return groups * parts; }
@@ -461,6 +461,7 @@ Tensor<T> row_norm(const char* op, const Tensor<T>& input, int64_t R, int64_t G,
                           }
                           return grads;
                         });
+    autograd::save_versions(out, {xs});  // weight and bias were copied (affine_or): only x can change under it
   }
   return out;
 }
@@ -514,11 +515,13 @@ Tensor<T> batch_norm(const Tensor<T>& input, const Tensor<T>& running_mean, cons
     if (running_mean.defined()) {
       T* rm = running_mean.strided_data();
       for (int64_t c = 0; c < C; ++c) rm[c] = T(m * st->mean[size_t(c)] + (A(1) - m) * A(rm[c]));
+      running_mean.bump_version();
     }
     if (running_var.defined()) {
       T* rv = running_var.strided_data();
       for (int64_t c = 0; c < C; ++c)
         rv[c] = T(m * (st->m2[size_t(c)] / (cnt - A(1))) + (A(1) - m) * A(rv[c]));
+      running_var.bump_version();
     }
   } else {
     const Tensor<T> rm = running_mean.detached_contiguous(), rv = running_var.detached_contiguous();
@@ -569,6 +572,7 @@ Tensor<T> batch_norm(const Tensor<T>& input, const Tensor<T>& running_mean, cons
       }
       return grads;
     });
+    autograd::save_versions(out, {xs});  // weight, bias and the running statistics were copied
   }
   return out;
 }

@@ -334,6 +334,37 @@ Tensor<T> stack(std::initializer_list<Tensor<T>> xs, int64_t dim = 0) {
   return stack(std::vector<Tensor<T>>(xs), dim);
 }
 
+namespace detail {
+// The pieces of split/chunk: views of x along dim d, with ONE autograd node for all of them (record_multi). Its
+// backward writes each piece's gradient into its slice of one tensor (zeros only where a piece got none), where a
+// narrow node per piece built one zero-filled full-size gradient per piece and the engine summed them.
+template <class T>
+std::vector<Tensor<T>> split_views(const Tensor<T>& x, int64_t d, const std::vector<int64_t>& sizes) {
+  std::vector<Tensor<T>> out;
+  std::vector<int64_t> starts;
+  {
+    NoGradGuard ng;  // plain views; the one node is recorded below
+    int64_t at = 0;
+    for (auto s : sizes) {
+      out.push_back(narrow(x, d, at, s));
+      starts.push_back(at);
+      at += s;
+    }
+  }
+  const Shape in = x.shape();
+  autograd::record_multi<T>(out, "split", {x},
+                            [in, d, starts, sizes](const std::vector<Tensor<T>>& gs, const std::vector<bool>&) {
+                              Tensor<T> gx = Tensor<T>::empty(in);
+                              for (size_t i = 0; i < gs.size(); ++i) {
+                                const Tensor<T> dst = narrow(gx, d, starts[i], sizes[i]);
+                                copy_into(dst, gs[i].defined() ? gs[i] : Tensor<T>::zeros(dst.shape()));
+                              }
+                              return std::vector<Tensor<T>>{gx};
+                            });
+  return out;
+}
+}  // namespace detail
+
 // Views of consecutive pieces of `split_size` along dim (the last may be smaller).
 template <class T>
 std::vector<Tensor<T>> split(const Tensor<T>& x, int64_t split_size, int64_t dim = 0) {
@@ -342,13 +373,10 @@ std::vector<Tensor<T>> split(const Tensor<T>& x, int64_t split_size, int64_t dim
   const int64_t n = x.shape()[size_t(d)];
   if (split_size < 0 || (split_size == 0 && n != 0))
     fail("split", "split_size must be positive, got ", split_size, " for dim ", dim, " of shape ", x.shape());
-  std::vector<Tensor<T>> out;
-  if (n == 0) {
-    out.push_back(narrow(x, d, 0, 0));
-    return out;
-  }
-  for (int64_t s = 0; s < n; s += split_size) out.push_back(narrow(x, d, s, std::min(split_size, n - s)));
-  return out;
+  std::vector<int64_t> sizes;
+  if (n == 0) sizes.push_back(0);
+  for (int64_t s = 0; s < n; s += split_size) sizes.push_back(std::min(split_size, n - s));
+  return detail::split_views(x, d, sizes);
 }
 
 // Views of pieces with the given sizes along dim (they must add up to the dim's size).
@@ -364,13 +392,7 @@ std::vector<Tensor<T>> split(const Tensor<T>& x, const std::vector<int64_t>& siz
   if (sum != x.shape()[size_t(d)])
     fail("split", "sizes ", Shape(sizes), " add up to ", sum, " but dim ", dim, " of shape ", x.shape(), " has size ",
          x.shape()[size_t(d)]);
-  std::vector<Tensor<T>> out;
-  int64_t at = 0;
-  for (auto s : sizes) {
-    out.push_back(narrow(x, d, at, s));
-    at += s;
-  }
-  return out;
+  return detail::split_views(x, d, sizes);
 }
 
 // `chunks` views of ceil(size / chunks) along dim, as PyTorch (fewer when the size does not allow that many).
