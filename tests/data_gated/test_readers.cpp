@@ -139,16 +139,25 @@ TEST_CASE("Gated2Depth layout: split, normalised slices, LiDAR depth, and errors
   CHECK_GR_ERROR(gd::read_gated2depth_split(l, "real_test_day"), "read_gated2depth_split", "real_test_day.txt",
                  "0000x");
 
-  const gd::Gated2DepthFrame f = gd::read_gated2depth_frame(l, "00001");
-  CHECK(f.gated.shape() == gr::Shape{3, h, w});
-  CHECK(f.depth.shape() == gr::Shape{1, h, w});
-  const auto g = f.gated.to_vector();
+  const gd::Sample<float> f = gd::read_gated2depth_frame(l, s[0]);
+  CHECK(f.ids == std::vector<std::string>{"00001"});
+  CHECK(f.gated_left.shape() == gr::Shape{3, h, w});
+  CHECK(f.lidar_sparse.shape() == gr::Shape{1, h, w});
+  CHECK(f.night.item() == 1.f);
+  // What Gated2Depth does not have stays undefined (the right camera, passive captures, RCCB, calibration).
+  for (const gr::Tensor<float>* t : {&f.gated_right, &f.passive_left, &f.ambient_left, &f.rccb_left, &f.K_gated_left,
+                                     &f.T_gl_cl, &f.depth_left, &f.lidar_dense})
+    CHECK_FALSE(t->defined());
+  CHECK_FALSE(gd::read_gated2depth_frame(l, "00001").night.defined());  // no split: day or night unknown
+  const auto g = f.gated_left.to_vector();
   // Float results of one division (or a double formula rounded to float once): rtol 1.2e-7 = 2⁻²³.
   CHECK_CLOSE(g[0], 1.0, 0);                   // 1100 clipped to 1023
   CHECK_CLOSE(g[1], 40.0 / 1023, 1.2e-7);            // slice 0, pixel 1
   CHECK_CLOSE(g[size_t(h * w + 2)], 180.0 / 1023, 1.2e-7);  // slice 1, pixel 2: 100 + 2·40
-  CHECK(f.depth.to_vector()[7] == 12.5f);
-  CHECK(f.depth.to_vector()[20] == 95.25f);
+  CHECK(f.lidar_sparse.to_vector()[7] == 12.5f);
+  CHECK(f.lidar_sparse.to_vector()[20] == 95.25f);
+  const auto valid = f.lidar_sparse_valid.to_vector();
+  for (size_t i = 0; i < valid.size(); ++i) CHECK(valid[i] == (i == 7 || i == 20 ? 1.f : 0.f));
 
   // a depth map of another size
   write_depth_npz(l.lidar_path("00001"), h, w - 1, std::vector<float>(size_t(h * (w - 1)), 1.f));
@@ -199,20 +208,34 @@ TEST_CASE("Gated Stereo layout: split lines, type8-10 slices, passive normalisat
   CHECK(night[0].id() == rec + "_00042");
   CHECK_GR_ERROR(gd::read_gated_stereo_split(l, "broken"), "read_gated_stereo_split", "broken.txt", "<recording>,<index>");
 
-  const gd::GatedStereoFrame fn = gd::read_gated_stereo_frame(l, night[0]);
+  const gd::Sample<float> fn = gd::read_gated_stereo_frame(l, night[0]);
+  CHECK(fn.ids == std::vector<std::string>{rec + "_00042"});
+  CHECK(fn.night.item() == 1.f);
   CHECK(fn.gated_left.shape() == gr::Shape{3, h, w});
   CHECK(fn.gated_right.shape() == gr::Shape{3, h, w});
   CHECK_CLOSE(fn.gated_left.to_vector()[1], (80.0 + 50) / 1023, 1.2e-7);  // type8, pixel 1
   CHECK_CLOSE(fn.gated_right.to_vector()[size_t(2 * h * w)], 100.0 / 1023, 1.2e-7);  // type10, pixel 0
-  // night: type6, (DN - 87)/1023 · 0.40178904, clipped at 0 for DN = 60 and 110 (< 87)
-  CHECK_CLOSE(fn.passive_left.to_vector()[0], 0.0, 0);
-  CHECK_CLOSE(fn.passive_left.to_vector()[2], (160.0 - 87) / 1023 * 0.40178904, 1.2e-7);
-  CHECK(fn.lidar.to_vector()[4] == 150.5f);
+  // The passive captures, one convention for every layout: channel 0 the short (type7), 1 the long (type6)
+  // exposure, normalised as the slices.
+  CHECK(fn.passive_left.shape() == gr::Shape{2, h, w});
+  CHECK_CLOSE(fn.passive_left.to_vector()[1], (70.0 + 50) / 1023, 1.2e-7);              // type7, pixel 1
+  CHECK_CLOSE(fn.passive_right.to_vector()[size_t(h * w + 2)], 160.0 / 1023, 1.2e-7);  // type6, pixel 2
+  // The loader's passive target, night: type6, (DN - 87)/1023 · 0.40178904, clipped at 0 for DN = 60 and 110 (< 87)
+  CHECK(fn.ambient_left.shape() == gr::Shape{1, h, w});
+  CHECK_CLOSE(fn.ambient_left.to_vector()[0], 0.0, 0);
+  CHECK_CLOSE(fn.ambient_left.to_vector()[2], (160.0 - 87) / 1023 * 0.40178904, 1.2e-7);
+  CHECK(fn.lidar_sparse.to_vector()[4] == 150.5f);
+  CHECK(fn.lidar_sparse_valid.to_vector()[4] == 1.f);
+  CHECK(fn.lidar_sparse_valid.to_vector()[3] == 0.f);
+  CHECK_FALSE(fn.rccb_left.defined());
+  CHECK_FALSE(fn.K_gated_left.defined());
 
   const auto day = gd::read_gated_stereo_split(l, "test_day");
-  const gd::GatedStereoFrame fd = gd::read_gated_stereo_frame(l, day[0]);
+  const gd::Sample<float> fd = gd::read_gated_stereo_frame(l, day[0]);
+  CHECK(fd.night.item() == 0.f);
   // day: type7 (70 + 50 i), factor 1.49722222
-  CHECK_CLOSE(fd.passive_right.to_vector()[3], (220.0 - 87) / 1023 * 1.49722222, 1.2e-7);
+  CHECK_CLOSE(fd.ambient_right.to_vector()[3], (220.0 - 87) / 1023 * 1.49722222, 1.2e-7);
+  CHECK(fd.passive_right.to_vector() == fn.passive_right.to_vector());  // the captures do not depend on daytime
 
   // the recording info overrides the split name's daytime
   write_text(root + "/recording_info_gatedstereo.json", "{\"" + rec + "\": {\"daytime\": \"day\"}}");

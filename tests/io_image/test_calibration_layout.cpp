@@ -92,16 +92,45 @@ TEST_CASE("own layout: a simulated frame round-trips through the files") {
   data::write_splits(root, {{3, false}, {8, true}, {9, false}});
   io::save_calibration(root + "/calib.json", data::rig_calibration(imaging::Rig::make(cfg.scale), cfg));
 
-  const data::OwnFrame r = data::read_frame(root, id);
-  CHECK_FALSE(r.night);
-  CHECK_CLOSE(r.meta["ego_speed_mps"].get<double>(), f.speed, 0);
+  const data::Sample<float> r = data::read_frame(root, id);
+  CHECK(r.ids == std::vector<std::string>{id});
+  CHECK(r.night.item() == 0.f);
+  CHECK(r.ego_speed.item() == float(f.speed));
+  CHECK(r.time_offset.item() == float(f.time_offset));
   const auto g = f.gated_left.to_vector(), rg = r.gated_left.to_vector();
   REQUIRE(g.size() == rg.size());
   // Integer DN through a 16-bit PNG, then divided by 1023 once in double and once in float: within a float rounding.
   for (size_t i = 0; i < g.size(); ++i) CHECK_CLOSE(rg[i], g[i] / 1023.0f, 1.2e-7);
   CHECK(r.depth_left.to_vector() == f.depth_left.to_vector());
   CHECK(r.lidar_sparse.to_vector() == f.lidar_sparse.to_vector());
-  CHECK(r.semantic_left.to_vector() == f.semantic_left.to_vector());
+  CHECK(r.semantic.to_vector() == f.semantic_left.to_vector());
+  CHECK(r.lidar_dense.to_vector() == f.lidar_dense.to_vector());
+  const auto pas = f.passive_right.to_vector(), rpas = r.passive_right.to_vector();
+  REQUIRE(r.passive_right.shape() == Shape{2, f.passive_right.size(1), f.passive_right.size(2)});
+  for (size_t i = 0; i < pas.size(); ++i) CHECK_CLOSE(rpas[i], pas[i] / 1023.0f, 1.2e-7);
+  const auto sp = f.lidar_sparse.to_vector(), sv = r.lidar_sparse_valid.to_vector();
+  for (size_t i = 0; i < sp.size(); ++i) CHECK(sv[i] == (sp[i] > 0 ? 1.f : 0.f));
+  // The calibration, read from calib.json into K per camera and the poses in the gated-left frame.
+  const imaging::Rig rig = imaging::Rig::make(cfg.scale);
+  const auto kg = r.K_gated_left.to_vector(), kc = r.K_rccb_right.to_vector();
+  CHECK(kg[0] == float(rig.gated_left.fx));
+  CHECK(kg[2] == float(rig.gated_left.cx));
+  CHECK(kg[5] == float(rig.gated_left.cy));
+  CHECK(kc[0] == float(rig.rccb_right.fx));
+  CHECK(kc[8] == 1.f);
+  CHECK(r.T_gl_gr.to_vector()[3] == float(rig.baseline_gated));
+  CHECK(r.T_gl_cr.to_vector()[3] == float(rig.baseline_rccb));
+  CHECK(r.T_gl_cl.to_vector()[7] == -0.1f);  // 0.1 m above the gated camera; the optical frame's y points down
+  CHECK_FALSE(r.ambient_left.defined());
+  // The layout as a Dataset: train_day holds frame 3 only; its sample is read_frame's, in double here.
+  const data::OwnDataset<double> ds(root, "train_day");
+  REQUIRE(ds.size() == 1);
+  const data::Sample<double> rd = ds.get(0);
+  CHECK(rd.ids == r.ids);
+  const auto rgd = rd.gated_left.to_vector();
+  for (size_t i = 0; i < rg.size(); i += 5) CHECK(rgd[i] == double(rg[i]));
+  CHECK(rd.T_gl_gr.to_vector()[3] == double(float(rig.baseline_gated)));
+  CHECK_GR_ERROR(ds.get(1), "Dataset::get", "index 1");
   // The PNG depth is metres×256.
   const auto png = io::load_image<float>(root + "/depth_gated_left/" + id + ".png").to_vector();
   const auto d = f.depth_left.to_vector();

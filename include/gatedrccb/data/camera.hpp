@@ -28,6 +28,13 @@ inline geometry::Intrinsics intrinsics_from_camera_info(const io::CameraInfo& c,
   return geometry::Intrinsics::from_K(std::vector<double>(c.K.begin(), c.K.end()), c.width, c.height);
 }
 
+// K of one camera as a 3×3 tensor (a Sample's K_* fields; collate stacks them into warp_grid's N×3×3).
+template <class T>
+Tensor<T> K_matrix(const geometry::Intrinsics& k) {
+  const Tensor<T> m = k.matrix<T>(1);
+  return Tensor<T>::make_view(m, {3, 3}, {3, 1}, m.offset());
+}
+
 // A tf entry (the child's pose in the parent frame) as the 4×4 pose T_parent_child.
 template <class T>
 Tensor<T> pose_from_transform(const io::Transform& t) {

@@ -14,6 +14,8 @@
 #include "../io/atomic_file.hpp"
 #include "../io/image.hpp"
 #include "../io/npz.hpp"
+#include "dataset.hpp"
+#include "sample.hpp"
 
 namespace gatedrccb::data {
 
@@ -113,12 +115,10 @@ inline std::vector<IdEntry> read_gated2depth_split(const Gated2DepthLayout& l, c
   return out;
 }
 
-struct Gated2DepthFrame {
-  Tensor<float> gated;  // 3×H×W, slices 0..2, in [0, 1]
-  Tensor<float> depth;  // 1×H×W metres (0 = no LiDAR point; dense for the synthetic part)
-};
-
-inline Gated2DepthFrame read_gated2depth_frame(const Gated2DepthLayout& l, const std::string& id) {
+// One frame as a Sample: gated_left (3×H×W, slices 0..2 in [0, 1]) and the depth map, which is lidar_sparse (with
+// lidar_sparse_valid) for the real part and depth_left (dense) for the synthetic one. night stays undefined: only
+// the split says it (the IdEntry overload).
+inline Sample<float> read_gated2depth_frame(const Gated2DepthLayout& l, const std::string& id) {
   const char* op = "read_gated2depth_frame";
   std::vector<Tensor<float>> cs;
   std::vector<std::string> paths;
@@ -126,13 +126,42 @@ inline Gated2DepthFrame read_gated2depth_frame(const Gated2DepthLayout& l, const
     paths.push_back(l.gated_path(k, id));
     cs.push_back(detail::load_gated10(paths.back(), op));
   }
-  Gated2DepthFrame f;
-  f.gated = detail::stack3(cs, paths, op);
+  Sample<float> f;
+  f.ids = {id};
+  f.gated_left = detail::stack3(cs, paths, op);
   const std::string lp = l.lidar_path(id);
-  f.depth = detail::load_npz_depth(lp, op);
-  if (f.depth.size(1) != f.gated.size(1) || f.depth.size(2) != f.gated.size(2))
-    fail(op, lp, " is ", f.depth.shape(), " but the gated frame ", paths[0], " is ", cs[0].shape());
+  const Tensor<float> depth = detail::load_npz_depth(lp, op);
+  if (depth.size(1) != f.gated_left.size(1) || depth.size(2) != f.gated_left.size(2))
+    fail(op, lp, " is ", depth.shape(), " but the gated frame ", paths[0], " is ", cs[0].shape());
+  if (l.real) {
+    f.lidar_sparse = depth;
+    f.lidar_sparse_valid = detail::positive_mask(depth);
+  } else {
+    f.depth_left = depth;
+  }
   return f;
 }
+inline Sample<float> read_gated2depth_frame(const Gated2DepthLayout& l, const IdEntry& e) {
+  Sample<float> f = read_gated2depth_frame(l, e.id);
+  f.night = Tensor<float>::scalar(e.night ? 1.f : 0.f);
+  return f;
+}
+
+// The frames of one split (ROOT/splits/<name>.txt).
+template <class T = float>
+class Gated2DepthDataset : public Dataset<T> {
+ public:
+  Gated2DepthDataset(Gated2DepthLayout layout, const std::string& split)
+      : layout_(std::move(layout)), entries_(read_gated2depth_split(layout_, split)) {}
+  int64_t size() const override { return int64_t(entries_.size()); }
+  const std::vector<IdEntry>& entries() const { return entries_; }
+
+ protected:
+  Sample<T> read(int64_t i) const override { return sample_cast<T>(read_gated2depth_frame(layout_, entries_[size_t(i)])); }
+
+ private:
+  Gated2DepthLayout layout_;
+  std::vector<IdEntry> entries_;
+};
 
 }  // namespace gatedrccb::data

@@ -4,9 +4,10 @@
 //   ROOT/<rec>/framegrabber/{left,right}/bwv/type{6,7,8,9,10}/image_raw/<5-digit idx>*.tiff   16-bit TIFF, 10-bit
 //   ROOT/<rec>/framegrabber/left/lidar_vls128_projected/<idx>*.npz     arr_0 720×1280 z-depth [m] in the left view
 //   ROOT/splits/<name>.txt                                            "<rec>,<5-digit idx>" per line
-// Active slices are type8, type9, type10 (slices 1–3), normalised clip(DN, 0, 1023) / 1023; the passive
-// (ambient) target is type6 at night and type7 by day, normalised clip((DN/1023 − 87/1023)·factor, 0, 1) with
-// factor 0.40178904 at night and 1.49722222 by day. Night/day comes from the split's name (…night…) unless the
+// Active slices are type8, type9, type10 (slices 1–3), normalised clip(DN, 0, 1023) / 1023; the passive captures
+// type7 and type6 are normalised the same way (Sample::passive_*), and the passive (ambient) target the loader
+// trains on is type6 at night and type7 by day, normalised clip((DN/1023 − 87/1023)·factor, 0, 1) with
+// factor 0.40178904 at night and 1.49722222 by day (Sample::ambient_*). Night/day comes from the split's name (…night…) unless the
 // entry's recording is listed in ROOT/recording_info_gatedstereo.json with a "daytime" field (true/"day" = day).
 // A frame's id for predictions is "<rec>_<idx>" (the comma becomes '_', as Gated2Gated names STF samples).
 // Everything is validated and errors name the file.
@@ -17,7 +18,9 @@
 #include <vector>
 
 #include "../io/calibration.hpp"
+#include "dataset.hpp"
 #include "gated2depth.hpp"
+#include "sample.hpp"
 
 namespace gatedrccb::data {
 
@@ -101,19 +104,18 @@ inline std::vector<GatedStereoEntry> read_gated_stereo_split(const GatedStereoLa
   return out;
 }
 
-struct GatedStereoFrame {
-  Tensor<float> gated_left, gated_right;      // 3×H×W (type8, type9, type10) in [0, 1]
-  Tensor<float> passive_left, passive_right;  // 1×H×W ambient target (type6 night / type7 day), normalised
-  Tensor<float> lidar;                        // 1×H×W metres in the left view, 0 = no point
-};
-
 inline std::string gated_stereo_lidar_path(const GatedStereoLayout& l, const GatedStereoEntry& e) {
   return detail::find_indexed(l.lidar_dir(e.recording), e.idx, ".npz", "read_gated_stereo_frame");
 }
 
-inline GatedStereoFrame read_gated_stereo_frame(const GatedStereoLayout& l, const GatedStereoEntry& e) {
+// One frame as a Sample: gated_{left,right} (type8, type9, type10), passive_{left,right} (type7 as the short and
+// type6 as the long capture, normalised as the slices), ambient_{left,right} (the loader's passive target: type6
+// at night, type7 by day, dark level and daytime factor applied), lidar_sparse (+ valid) and night.
+inline Sample<float> read_gated_stereo_frame(const GatedStereoLayout& l, const GatedStereoEntry& e) {
   const char* op = "read_gated_stereo_frame";
-  GatedStereoFrame f;
+  Sample<float> f;
+  f.ids = {e.id()};
+  f.night = Tensor<float>::scalar(e.night ? 1.f : 0.f);
   std::string first;
   Shape first_shape;
   auto same = [&](const Tensor<float>& t, const std::string& p) {
@@ -124,6 +126,13 @@ inline GatedStereoFrame read_gated_stereo_frame(const GatedStereoLayout& l, cons
       fail(op, p, " is ", t.shape(), " but ", first, " is ", first_shape);
     }
   };
+  auto normalise = [](const Tensor<float>& t) {
+    Tensor<float> out = Tensor<float>::empty(t.shape());
+    const float* p = t.data();
+    float* q = out.data();
+    for (int64_t i = 0; i < t.numel(); ++i) q[i] = std::min(p[i], 1023.f) / 1023.f;
+    return out;
+  };
   for (const char* side : {"left", "right"}) {
     std::vector<Tensor<float>> cs;
     std::vector<std::string> ps;
@@ -131,30 +140,53 @@ inline GatedStereoFrame read_gated_stereo_frame(const GatedStereoLayout& l, cons
       ps.push_back(detail::find_indexed(l.gated_dir(e.recording, side, type), e.idx, ".tiff", op));
       Tensor<float> t = detail::load_tiff10(ps.back(), op);
       same(t, ps.back());
-      float* p = t.data();
-      for (int64_t i = 0; i < t.numel(); ++i) p[i] = std::min(p[i], 1023.f) / 1023.f;
-      cs.push_back(t);
+      cs.push_back(normalise(t));
     }
-    const std::string pp = detail::find_indexed(l.gated_dir(e.recording, side, e.night ? 6 : 7), e.idx, ".tiff", op);
-    Tensor<float> pas = detail::load_tiff10(pp, op);
-    same(pas, pp);
-    const double factor = e.night ? kGatedStereoPassiveFactorNight : kGatedStereoPassiveFactorDay;
-    float* p = pas.data();
-    for (int64_t i = 0; i < pas.numel(); ++i)
-      p[i] = float(std::min(std::max((double(p[i]) - kGatedStereoPassiveDark) / 1023.0 * factor, 0.0), 1.0));
-    Tensor<float> g = detail::stack3(cs, ps, op);
-    if (std::string(side) == "left") {
-      f.gated_left = g;
-      f.passive_left = pas;
-    } else {
-      f.gated_right = g;
-      f.passive_right = pas;
+    std::vector<Tensor<float>> passive;
+    std::vector<std::string> pps;
+    Tensor<float> amb;
+    for (int type : {7, 6}) {
+      pps.push_back(detail::find_indexed(l.gated_dir(e.recording, side, type), e.idx, ".tiff", op));
+      const Tensor<float> raw = detail::load_tiff10(pps.back(), op);
+      same(raw, pps.back());
+      if (type == (e.night ? 6 : 7)) {
+        amb = Tensor<float>::empty(raw.shape());
+        const double factor = e.night ? kGatedStereoPassiveFactorNight : kGatedStereoPassiveFactorDay;
+        const float* p = raw.data();
+        float* a = amb.data();
+        for (int64_t i = 0; i < raw.numel(); ++i)
+          a[i] = float(std::min(std::max((double(p[i]) - kGatedStereoPassiveDark) / 1023.0 * factor, 0.0), 1.0));
+      }
+      passive.push_back(normalise(raw));
     }
+    const bool left = std::string(side) == "left";
+    (left ? f.gated_left : f.gated_right) = detail::stack3(cs, ps, op);
+    (left ? f.passive_left : f.passive_right) = detail::stack3(passive, pps, op);
+    (left ? f.ambient_left : f.ambient_right) = amb;
   }
   const std::string lp = gated_stereo_lidar_path(l, e);
-  f.lidar = detail::load_npz_depth(lp, op);
-  if (f.lidar.shape() != first_shape) fail(op, lp, " is ", f.lidar.shape(), " but ", first, " is ", first_shape);
+  f.lidar_sparse = detail::load_npz_depth(lp, op);
+  if (f.lidar_sparse.shape() != first_shape)
+    fail(op, lp, " is ", f.lidar_sparse.shape(), " but ", first, " is ", first_shape);
+  f.lidar_sparse_valid = detail::positive_mask(f.lidar_sparse);
   return f;
 }
+
+// The frames of one split (ROOT/splits/<name>.txt, or a path to a split file).
+template <class T = float>
+class GatedStereoDataset : public Dataset<T> {
+ public:
+  GatedStereoDataset(GatedStereoLayout layout, const std::string& split)
+      : layout_(std::move(layout)), entries_(read_gated_stereo_split(layout_, split)) {}
+  int64_t size() const override { return int64_t(entries_.size()); }
+  const std::vector<GatedStereoEntry>& entries() const { return entries_; }
+
+ protected:
+  Sample<T> read(int64_t i) const override { return sample_cast<T>(read_gated_stereo_frame(layout_, entries_[size_t(i)])); }
+
+ private:
+  GatedStereoLayout layout_;
+  std::vector<GatedStereoEntry> entries_;
+};
 
 }  // namespace gatedrccb::data

@@ -29,7 +29,10 @@
 #include "../io/calibration.hpp"
 #include "../io/image.hpp"
 #include "../io/npy.hpp"
+#include "camera.hpp"
+#include "dataset.hpp"
 #include "gating_json.hpp"
+#include "sample.hpp"
 
 namespace gatedrccb::data {
 
@@ -137,17 +140,6 @@ inline std::vector<SplitEntry> read_split(const std::string& root, const std::st
   return out;
 }
 
-// One frame read back. Gated values normalised (clip(DN, 0, 1023)/1023) as every gated loader does; RCCB in
-// [0, 1]; depth and LiDAR in metres (from the .npy files; 0 = none).
-struct OwnFrame {
-  Tensor<float> gated_left, gated_right;      // 3×H×W
-  Tensor<float> passive_left, passive_right;  // 2×H×W
-  Tensor<float> rccb_left, rccb_right;        // 3×H'×W'
-  Tensor<float> depth_left, depth_right, lidar_sparse, lidar_dense, semantic_left;  // 1×H×W
-  nlohmann::json meta;
-  bool night = false;
-};
-
 namespace detail {
 inline Tensor<float> load_npy_f32(const std::string& path) { return io::load_npy<float>(path); }
 inline Tensor<float> stack_channels(const std::vector<Tensor<float>>& cs, const std::string& what) {
@@ -177,8 +169,33 @@ inline Tensor<float> load_depth(const std::string& base) {
 }
 }  // namespace detail
 
-inline OwnFrame read_frame(const std::string& root, const std::string& id) {
-  OwnFrame f;
+inline std::string calibration_path(const std::string& root) { return root + "/calib.json"; }
+
+// The calibration fields of a Sample from the layout's calib.json (cameras gated_left, gated_right, rccb_left,
+// rccb_right; poses in the gated-left optical frame).
+inline void set_calibration(Sample<float>& f, const io::Calibration& c, const std::string& path) {
+  auto cam = [&](const char* name) -> const io::CameraInfo& {
+    const auto it = c.cameras.find(name);
+    if (it == c.cameras.end()) fail("read_frame", path, ": no camera '", name, "'");
+    return it->second;
+  };
+  f.K_gated_left = K_matrix<float>(intrinsics_from_camera_info(cam("gated_left")));
+  f.K_gated_right = K_matrix<float>(intrinsics_from_camera_info(cam("gated_right")));
+  f.K_rccb_left = K_matrix<float>(intrinsics_from_camera_info(cam("rccb_left")));
+  f.K_rccb_right = K_matrix<float>(intrinsics_from_camera_info(cam("rccb_right")));
+  const std::string gl = cam("gated_left").frame_id;
+  f.T_gl_gr = calibration_pose<float>(c, gl, cam("gated_right").frame_id);
+  f.T_gl_cl = calibration_pose<float>(c, gl, cam("rccb_left").frame_id);
+  f.T_gl_cr = calibration_pose<float>(c, gl, cam("rccb_right").frame_id);
+}
+
+// One frame as a Sample (sample.hpp): gated slices and passive captures normalised clip(DN, 0, 1023) / 1023 as
+// every gated loader does, RCCB in [0, 1], exact depth and LiDAR in metres (from the .npy files; 0 = none) with
+// their validity masks, the semantic classes, night, time offset and ego speed from meta/ID.json, and the
+// calibration from `calib` (undefined K and T when it is null).
+inline Sample<float> read_frame(const std::string& root, const std::string& id, const io::Calibration* calib) {
+  Sample<float> f;
+  f.ids = {id};
   for (const char* side : {"left", "right"}) {
     const bool l = std::strcmp(side, "left") == 0;
     std::vector<Tensor<float>> g, p;
@@ -196,17 +213,60 @@ inline OwnFrame read_frame(const std::string& root, const std::string& id) {
   }
   f.lidar_sparse = detail::load_depth(root + "/" + OwnLayout::sparse_dir + "/" + id);
   f.lidar_dense = detail::load_depth(root + "/" + OwnLayout::dense_dir + "/" + id);
-  f.semantic_left = io::load_image<float>(root + "/" + OwnLayout::semantic_dir + "/" + id + ".png");
+  f.lidar_sparse_valid = detail::positive_mask(f.lidar_sparse);
+  f.lidar_dense_valid = detail::positive_mask(f.lidar_dense);
+  f.semantic = io::load_image<float>(root + "/" + OwnLayout::semantic_dir + "/" + id + ".png");
   const std::string mp = root + "/" + OwnLayout::meta_dir + "/" + id + ".json";
-  f.meta = io::load_json(mp, "read_frame");
-  if (!f.meta.is_object() || !f.meta.contains("daytime") || !f.meta["daytime"].is_string())
+  const nlohmann::json meta = io::load_json(mp, "read_frame");
+  if (!meta.is_object() || !meta.contains("daytime") || !meta["daytime"].is_string())
     fail("read_frame", mp, ": missing \"daytime\"");
-  f.night = f.meta["daytime"] == "night";
+  f.night = Tensor<float>::scalar(meta["daytime"] == "night" ? 1.f : 0.f);
+  auto number = [&](const char* key) {
+    if (!meta.contains(key) || !meta[key].is_number() || !std::isfinite(meta[key].get<double>()))
+      fail("read_frame", mp, ": \"", key, "\" must be a finite number");
+    return float(meta[key].get<double>());
+  };
+  f.time_offset = Tensor<float>::scalar(number("rccb_time_offset_s"));
+  f.ego_speed = Tensor<float>::scalar(number("ego_speed_mps"));
   const Shape& s = f.gated_left.shape();
-  for (const Tensor<float>* t : {&f.depth_left, &f.lidar_sparse, &f.lidar_dense, &f.semantic_left})
+  for (const Tensor<float>* t : {&f.depth_left, &f.lidar_sparse, &f.lidar_dense, &f.semantic})
     check(t->size(1) == s[1] && t->size(2) == s[2], "read_frame", root, "/", id, ": ground truth ", t->shape(),
           " does not match the gated frames ", s);
+  if (calib) set_calibration(f, *calib, calibration_path(root));
   return f;
 }
+
+// The same, with the calibration of ROOT/calib.json when the dataset has one.
+inline Sample<float> read_frame(const std::string& root, const std::string& id) {
+  const std::string cp = calibration_path(root);
+  if (!io::file_exists(cp)) return read_frame(root, id, nullptr);
+  const io::Calibration c = io::load_calibration(cp);
+  return read_frame(root, id, &c);
+}
+
+// The frames of one split (splits/<name>.txt); calib.json, when present, is read once.
+template <class T = float>
+class OwnDataset : public Dataset<T> {
+ public:
+  OwnDataset(std::string root, const std::string& split) : root_(std::move(root)), entries_(read_split(root_, split)) {
+    if (io::file_exists(calibration_path(root_))) {
+      calib_ = io::load_calibration(calibration_path(root_));
+      has_calib_ = true;
+    }
+  }
+  int64_t size() const override { return int64_t(entries_.size()); }
+  const std::vector<SplitEntry>& entries() const { return entries_; }
+
+ protected:
+  Sample<T> read(int64_t i) const override {
+    return sample_cast<T>(read_frame(root_, entries_[size_t(i)].id, has_calib_ ? &calib_ : nullptr));
+  }
+
+ private:
+  std::string root_;
+  std::vector<SplitEntry> entries_;
+  io::Calibration calib_;
+  bool has_calib_ = false;
+};
 
 }  // namespace gatedrccb::data
