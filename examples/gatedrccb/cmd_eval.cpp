@@ -33,10 +33,10 @@ struct EvalOptions {
 
 // The split files a name stands for: <name>.txt itself, else <name>_day.txt and <name>_night.txt.
 std::vector<std::string> split_names(const std::string& splits_dir, const std::string& name) {
-  if (ev::file_exists(splits_dir + "/" + name + ".txt")) return {name};
+  if (gr::io::file_exists(splits_dir + "/" + name + ".txt")) return {name};
   std::vector<std::string> out;
   for (const char* t : {"_day", "_night"})
-    if (ev::file_exists(splits_dir + "/" + name + t + ".txt")) out.push_back(name + t);
+    if (gr::io::file_exists(splits_dir + "/" + name + t + ".txt")) out.push_back(name + t);
   if (out.empty())
     gr::fail("eval", splits_dir, ": no split '", name, "' (", name, ".txt or ", name, "_{day,night}.txt)");
   return out;
@@ -75,7 +75,7 @@ std::vector<ev::EvalItem> gated_stereo_items(const std::string& root, const std:
 std::string detect_layout(const std::string& root) {
   struct stat st;
   auto is_dir = [&](const std::string& p) { return ::stat(p.c_str(), &st) == 0 && S_ISDIR(st.st_mode); };
-  if (ev::file_exists(root + "/splits/all.txt") || ev::file_exists(root + "/calib.json")) return "own";
+  if (gr::io::file_exists(root + "/splits/all.txt") || gr::io::file_exists(root + "/calib.json")) return "own";
   if (is_dir(root + "/data/real") || is_dir(root + "/data/sim")) return "gated2depth";
   return "gatedstereo";
 }

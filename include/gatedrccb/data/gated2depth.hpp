@@ -6,8 +6,6 @@
 //   ROOT/splits/{real,syn}_{train,val,test}_{day,night}.txt  one 5-digit id per line
 // Gated values are normalised as every gated loader does, clip(DN, 0, 1023) / 1023. Everything is validated
 // (one channel, 16 bits, equal sizes, finite non-negative depth of the gated size) and errors name the file.
-#include <sys/stat.h>
-
 #include <string>
 #include <vector>
 
@@ -38,29 +36,6 @@ struct IdEntry {
 };
 
 namespace detail {
-inline bool regular_file(const std::string& path) {
-  struct stat st;
-  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
-}
-
-// Lines of a text file, CR/LF and trailing blanks removed, empty lines skipped.
-inline std::vector<std::string> text_lines(const std::string& path, const char* op) {
-  const auto b = io::read_file_bytes(path, op);
-  std::vector<std::string> out;
-  std::string line;
-  auto flush = [&]() {
-    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
-    if (!line.empty()) out.push_back(line);
-    line.clear();
-  };
-  for (unsigned char c : b) {
-    if (c == '\n') flush();
-    else line += char(c);
-  }
-  flush();
-  return out;
-}
-
 inline bool all_digits(const std::string& s) {
   if (s.empty()) return false;
   for (char c : s)
@@ -108,7 +83,7 @@ inline std::vector<IdEntry> read_gated2depth_split(const Gated2DepthLayout& l, c
   const std::string path = l.split_path(name);
   std::vector<IdEntry> out;
   const bool night = name.find("night") != std::string::npos;
-  for (const auto& s : detail::text_lines(path, "read_gated2depth_split")) {
+  for (const auto& s : io::read_text_lines(path, "read_gated2depth_split")) {
     if (!detail::all_digits(s)) fail("read_gated2depth_split", path, ": bad sample id '", s, "'");
     out.push_back({s, night});
   }

@@ -79,13 +79,13 @@ inline Tensor<float> load_tiff10(const std::string& path, const char* op) {
 // Entries of ROOT/splits/<name>.txt (or of `name` itself when it is a path to a file).
 inline std::vector<GatedStereoEntry> read_gated_stereo_split(const GatedStereoLayout& l, const std::string& name) {
   const char* op = "read_gated_stereo_split";
-  const std::string path = detail::regular_file(name) ? name : l.split_path(name);
+  const std::string path = io::file_exists(name) ? name : l.split_path(name);
   const bool night_name = name.find("night") != std::string::npos;
   nlohmann::json info;
   const std::string info_path = l.root + "/recording_info_gatedstereo.json";
-  if (detail::regular_file(info_path)) info = io::load_json(info_path, op);
+  if (io::file_exists(info_path)) info = io::load_json(info_path, op);
   std::vector<GatedStereoEntry> out;
-  for (const auto& s : detail::text_lines(path, op)) {
+  for (const auto& s : io::read_text_lines(path, op)) {
     const size_t c = s.find(',');
     if (c == std::string::npos || c == 0) fail(op, path, ": line '", s, "' is not '<recording>,<index>'");
     GatedStereoEntry e{s.substr(0, c), s.substr(c + 1), night_name};

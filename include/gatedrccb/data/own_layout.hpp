@@ -109,13 +109,9 @@ struct SplitEntry {
 // Reads splits/<name>.txt: "all" gives tagged entries; "train_day" etc. give plain ids (tag from the name).
 inline std::vector<SplitEntry> read_split(const std::string& root, const std::string& name) {
   const std::string path = root + "/splits/" + name + ".txt";
-  const auto b = io::read_file_bytes(path, "read_split");
   std::vector<SplitEntry> out;
-  std::string line;
   const bool night_name = name.find("night") != std::string::npos;
-  auto flush = [&]() {
-    while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
-    if (line.empty()) return;
+  for (const std::string& line : io::read_text_lines(path, "read_split")) {
     SplitEntry e;
     const size_t sp = line.find(' ');
     e.id = line.substr(0, sp);
@@ -130,13 +126,7 @@ inline std::vector<SplitEntry> read_split(const std::string& root, const std::st
       e.night = night_name;
     }
     out.push_back(e);
-    line.clear();
-  };
-  for (unsigned char c : b) {
-    if (c == '\n') flush();
-    else line += char(c);
   }
-  flush();
   return out;
 }
 

@@ -6,18 +6,13 @@
 // each H×W or 1×H×W. Every value must be finite and >= 0; 8-bit PNGs and multi-channel images are rejected.
 // Errors are gatedrccb::Error naming the file.
 #include <string>
-#include <sys/stat.h>
 
+#include "../io/atomic_file.hpp"
 #include "../io/image.hpp"
 #include "../io/npy.hpp"
 #include "../io/npz.hpp"
 
 namespace gatedrccb::eval {
-
-inline bool file_exists(const std::string& path) {
-  struct stat st;
-  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
-}
 
 inline bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -53,8 +48,8 @@ inline Tensor<float> load_depth_map(const std::string& path) {
 // dir/<id>.npy if it exists, else dir/<id>.png; throws naming both when neither exists.
 inline std::string find_depth_file(const std::string& dir, const std::string& id) {
   const std::string npy = dir + "/" + id + ".npy", png = dir + "/" + id + ".png";
-  if (file_exists(npy)) return npy;
-  if (file_exists(png)) return png;
+  if (io::file_exists(npy)) return npy;
+  if (io::file_exists(png)) return png;
   fail("find_depth_file", "no depth file for frame ", id, ": neither ", npy, " nor ", png, " exists");
 }
 

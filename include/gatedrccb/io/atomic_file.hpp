@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <sys/stat.h>
 #include <vector>
 
 #include "../core/error.hpp"
@@ -31,11 +32,29 @@ inline std::vector<unsigned char> read_file_bytes(const std::string& path, const
   return buf;
 }
 
+// Whether `path` is a regular file (a folder of that name is not: opening one for reading succeeds on Linux).
 inline bool file_exists(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (!f) return false;
-  std::fclose(f);
-  return true;
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+// The lines of a text file (split lists, id files): LF or CR LF line ends, trailing blanks (space, tab, CR)
+// removed, empty lines skipped. Throws "<op>: <path>: ..." when the file cannot be read.
+inline std::vector<std::string> read_text_lines(const std::string& path, const char* op = "read_text_lines") {
+  const auto b = read_file_bytes(path, op);
+  std::vector<std::string> out;
+  std::string line;
+  auto flush = [&]() {
+    while (!line.empty() && (line.back() == '\r' || line.back() == ' ' || line.back() == '\t')) line.pop_back();
+    if (!line.empty()) out.push_back(line);
+    line.clear();
+  };
+  for (unsigned char c : b) {
+    if (c == '\n') flush();
+    else line += char(c);
+  }
+  flush();
+  return out;
 }
 
 // Writes `size` bytes to `path` atomically (temporary file + rename; the one implementation is
