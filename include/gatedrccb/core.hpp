@@ -3,6 +3,7 @@
 #include "core/autograd.hpp"
 #include "core/error.hpp"
 #include "core/generator.hpp"
+#include "core/named_tensors.hpp"
 #include "core/parallel.hpp"
 #include "core/scratch.hpp"
 #include "core/shape.hpp"

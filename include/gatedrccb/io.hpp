@@ -7,4 +7,3 @@
 #include "io/npy.hpp"
 #include "io/npz.hpp"
 #include "io/safetensors.hpp"
-#include "io/state_dict.hpp"

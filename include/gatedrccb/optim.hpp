@@ -6,3 +6,4 @@
 #include "optim/lr_scheduler.hpp"
 #include "optim/optimizer.hpp"
 #include "optim/sgd.hpp"
+#include "optim/state_file.hpp"

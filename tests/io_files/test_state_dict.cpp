@@ -6,10 +6,11 @@
 #include <memory>
 
 #include <gatedrccb/core.hpp>
-#include <gatedrccb/io/state_dict.hpp>
 #include <gatedrccb/nn/module.hpp>
+#include <gatedrccb/nn/state_dict.hpp>
 #include <gatedrccb/optim/adam.hpp>
 #include <gatedrccb/optim/sgd.hpp>
+#include <gatedrccb/optim/state_file.hpp>
 
 #include "gradcheck.hpp"
 #include "io_test_util.hpp"

@@ -5,6 +5,7 @@
 //   (PyTorch's default for Conv2d and Linear weights) b = 1 / sqrt(fan_in).
 //   xavier_uniform_(w, gain = 1): U(-b, b), b = gain·sqrt(6 / (fan_in + fan_out)).
 // fan_in = size(1)·receptive field, fan_out = size(0)·receptive field, receptive field = product of dims from 2 on.
+// Each write bumps the tensor's version, so a graph that saved the old values refuses to backward through them.
 #include <cmath>
 #include <utility>
 
@@ -27,16 +28,19 @@ std::pair<int64_t, int64_t> calculate_fan_in_and_fan_out(const Tensor<T>& w) {
 template <class T>
 Tensor<T>& uniform_(Tensor<T>& t, double lo, double hi, Generator& gen = default_generator()) {
   gen.fill_uniform<T>(t.data(), t.numel(), T(lo), T(hi));
+  t.bump_version();
   return t;
 }
 template <class T>
 Tensor<T>& normal_(Tensor<T>& t, double mean = 0, double std = 1, Generator& gen = default_generator()) {
   gen.fill_normal<T>(t.data(), t.numel(), T(mean), T(std));
+  t.bump_version();
   return t;
 }
 template <class T>
 Tensor<T>& constant_(Tensor<T>& t, double v) {
   std::fill_n(t.data(), t.numel(), T(v));
+  t.bump_version();
   return t;
 }
 template <class T>

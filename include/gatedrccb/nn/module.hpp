@@ -1,5 +1,5 @@
 #pragma once
-// nn::Module<T>: the base of every layer (API.md, "Modules"). A module owns named parameters, named buffers and
+// nn::Module<T>: the base of every layer (docs/API.md, "Modules"). A module owns named parameters, named buffers and
 // named submodules, each list in registration order, and yields them under PyTorch's dotted state_dict names
 // ("0.weight", "layer1.0.bn1.running_mean"), so a PyTorch state_dict maps onto a module name for name.
 //
@@ -7,20 +7,27 @@
 // module's list share one TensorImpl, so requires_grad, grad and the data are the same object. Whoever loads
 // weights must therefore copy values INTO the registered tensors (same shape), never replace the handles.
 //
+// Sharing: one submodule (or tensor) may be registered under several names (MPViT shares its convolutional position
+// encodings so). As in PyTorch, named_parameters() / parameters() / named_buffers() / named_modules() list each
+// shared object once, under the first name met, so an optimizer steps a shared parameter once and clip_grad_norm_
+// counts its gradient once; state_dict() keeps every alias (PyTorch checkpoints hold every name), and
+// load_state_dict accepts a file holding any one of a tensor's aliases (nn/state_dict.hpp).
+//
 // Modules are held by std::shared_ptr and are not copyable. forward(x) is virtual for the one-input layers (so
 // Sequential can chain them); layers with other signatures (AFF's forward(x, y)) add their own overloads.
 #include <memory>
 #include <string>
+#include <unordered_set>
 #include <utility>
 #include <vector>
 
+#include "../core/named_tensors.hpp"
 #include "../core/tensor.hpp"
 
 namespace gatedrccb {
 namespace nn {
 
-template <class T>
-using NamedTensors = std::vector<std::pair<std::string, Tensor<T>>>;
+using gatedrccb::NamedTensors;
 
 template <class T>
 class Module : public std::enable_shared_from_this<Module<T>> {
@@ -64,21 +71,25 @@ class Module : public std::enable_shared_from_this<Module<T>> {
 
   // ---- queries --------------------------------------------------------------------------------------------
   // PyTorch's named_parameters(): this module's own parameters first, then each child's (recursively), in
-  // registration order, with dotted names. Absent (undefined) parameters are skipped.
+  // registration order, with dotted names. Absent (undefined) parameters are skipped, and a tensor registered
+  // under several names (a shared submodule) appears once, under its first name.
   NamedTensors<T> named_parameters(bool recurse = true) const {
     NamedTensors<T> out;
-    collect(out, "", recurse, /*params=*/true, /*buffers=*/false);
+    Seen seen;
+    collect(out, "", recurse, /*params=*/true, /*buffers=*/false, &seen);
     return out;
   }
   NamedTensors<T> named_buffers(bool recurse = true) const {
     NamedTensors<T> out;
-    collect(out, "", recurse, false, true);
+    Seen seen;
+    collect(out, "", recurse, false, true, &seen);
     return out;
   }
-  // PyTorch's state_dict() order: per module its parameters, then its buffers, then its children.
+  // PyTorch's state_dict() order: per module its parameters, then its buffers, then its children. Every alias of a
+  // shared tensor is listed (each name maps to the same tensor).
   NamedTensors<T> state_dict() const {
     NamedTensors<T> out;
-    collect(out, "", true, true, true);
+    collect(out, "", true, true, true, nullptr);
     return out;
   }
   std::vector<Tensor<T>> parameters(bool recurse = true) const {
@@ -97,10 +108,12 @@ class Module : public std::enable_shared_from_this<Module<T>> {
     for (auto& c : children_) out.push_back(c.second);
     return out;
   }
-  // Every submodule below this one, depth first in registration order, with dotted names (this module excluded).
+  // Every submodule below this one, depth first in registration order, with dotted names (this module excluded);
+  // a module registered under several names appears once, under its first name (its subtree likewise).
   std::vector<std::pair<std::string, std::shared_ptr<Module<T>>>> named_modules() const {
     std::vector<std::pair<std::string, std::shared_ptr<Module<T>>>> out;
-    collect_modules(out, "");
+    std::unordered_set<const Module<T>*> seen{this};
+    collect_modules(out, "", seen);
     return out;
   }
   // The named parameter, buffer or submodule of this module itself (not recursive); throws when absent.
@@ -156,21 +169,28 @@ class Module : public std::enable_shared_from_this<Module<T>> {
       if (e.first == name) return e.second;
     fail("Module", "no ", what, " named '", name, "'");
   }
-  void collect(NamedTensors<T>& out, const std::string& prefix, bool recurse, bool params, bool bufs) const {
+  // Tensors already listed, by identity (the handle's impl: aliases share it); null: keep every alias.
+  using Seen = std::unordered_set<const TensorImpl<T>*>;
+  void collect(NamedTensors<T>& out, const std::string& prefix, bool recurse, bool params, bool bufs,
+               Seen* seen) const {
+    auto add = [&](const std::pair<std::string, Tensor<T>>& e) {
+      if (!e.second.defined()) return;
+      if (seen && !seen->insert(e.second.impl().get()).second) return;
+      out.emplace_back(prefix + e.first, e.second);
+    };
     if (params)
-      for (auto& p : params_)
-        if (p.second.defined()) out.emplace_back(prefix + p.first, p.second);
+      for (auto& p : params_) add(p);
     if (bufs)
-      for (auto& b : buffers_)
-        if (b.second.defined()) out.emplace_back(prefix + b.first, b.second);
+      for (auto& b : buffers_) add(b);
     if (!recurse) return;
-    for (auto& c : children_) c.second->collect(out, prefix + c.first + ".", true, params, bufs);
+    for (auto& c : children_) c.second->collect(out, prefix + c.first + ".", true, params, bufs, seen);
   }
   void collect_modules(std::vector<std::pair<std::string, std::shared_ptr<Module<T>>>>& out,
-                       const std::string& prefix) const {
+                       const std::string& prefix, std::unordered_set<const Module<T>*>& seen) const {
     for (auto& c : children_) {
+      if (!seen.insert(c.second.get()).second) continue;
       out.emplace_back(prefix + c.first, c.second);
-      c.second->collect_modules(out, prefix + c.first + ".");
+      c.second->collect_modules(out, prefix + c.first + ".", seen);
     }
   }
 

@@ -36,7 +36,10 @@ class BatchNorm2d : public Module<T> {
     // As PyTorch: batch statistics in training, and in eval too when no running stats are tracked.
     const bool use_batch_stats = this->is_training() || !running_mean.defined();
     Tensor<T> y = batch_norm(x, running_mean, running_var, weight, bias, use_batch_stats, T(momentum), T(eps));
-    if (this->is_training() && num_batches_tracked.defined()) num_batches_tracked.data()[0] += T(1);
+    if (this->is_training() && num_batches_tracked.defined()) {
+      num_batches_tracked.data()[0] += T(1);
+      num_batches_tracked.bump_version();
+    }
     return y;
   }
 

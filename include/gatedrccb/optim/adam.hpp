@@ -23,6 +23,7 @@ namespace gatedrccb::optim {
 
 using AdamBetas = std::tuple<double, double>;  // (β1, β2); `.betas({0.9, 0.999})` works
 
+// The options of Adam and AdamW (AdamWOptions, adamw.hpp, differs only in weight_decay's default).
 struct AdamOptions {
   explicit AdamOptions(double lr = 1e-3) : lr_(lr) {}
   GATEDRCCB_OPTIM_ARG(double, lr);
@@ -30,14 +31,17 @@ struct AdamOptions {
   GATEDRCCB_OPTIM_ARG(double, eps) = 1e-8;
   GATEDRCCB_OPTIM_ARG(double, weight_decay) = 0;
   GATEDRCCB_OPTIM_ARG(bool, amsgrad) = false;
+
+ protected:
+  AdamOptions(double lr, double weight_decay) : lr_(lr), weight_decay_(weight_decay) {}
 };
 
 namespace detail {
 
-template <class T, class Options, bool Decoupled>
+template <class T, bool Decoupled>
 class AdamBase : public Optimizer<T> {
  public:
-  AdamBase(std::vector<Tensor<T>> params, Options options, const char* name)
+  AdamBase(std::vector<Tensor<T>> params, AdamOptions options, const char* name)
       : Optimizer<T>(std::move(params), name),
         opt_(options),
         steps_(this->params_.size(), 0),
@@ -52,8 +56,8 @@ class AdamBase : public Optimizer<T> {
     check(opt_.weight_decay() >= 0, name, "invalid weight_decay value ", opt_.weight_decay());
   }
 
-  Options& options() { return opt_; }
-  const Options& options() const { return opt_; }
+  AdamOptions& options() { return opt_; }
+  const AdamOptions& options() const { return opt_; }
 
   void step() override {
     NoGradGuard ng;
@@ -101,6 +105,7 @@ class AdamBase : public Optimizer<T> {
           pd[i] = pd[i] + upd;
         }
       });
+      p.bump_version();
     }
   }
 
@@ -147,7 +152,7 @@ class AdamBase : public Optimizer<T> {
       v[i] = this->loaded_tensor(st, i, "exp_avg_sq");
       if (st.tensor(pre + "max_exp_avg_sq")) vm[i] = this->loaded_tensor(st, i, "max_exp_avg_sq");
     }
-    Options o = opt_;
+    AdamOptions o = opt_;
     o.lr(st.scalar("lr", o.lr()));
     o.betas(std::make_tuple(st.scalar("beta1", std::get<0>(o.betas())), st.scalar("beta2", std::get<1>(o.betas()))));
     o.eps(st.scalar("eps", o.eps()));
@@ -164,7 +169,7 @@ class AdamBase : public Optimizer<T> {
   int64_t step_count(size_t i) const { return steps_.at(i); }
 
  private:
-  Options opt_;
+  AdamOptions opt_;
   std::vector<int64_t> steps_;
   std::vector<Tensor<T>> m_, v_, vmax_;  // exp_avg, exp_avg_sq, max_exp_avg_sq
 };
@@ -172,10 +177,10 @@ class AdamBase : public Optimizer<T> {
 }  // namespace detail
 
 template <class T>
-class Adam : public detail::AdamBase<T, AdamOptions, false> {
+class Adam : public detail::AdamBase<T, false> {
  public:
   Adam(std::vector<Tensor<T>> params, AdamOptions options = AdamOptions())
-      : detail::AdamBase<T, AdamOptions, false>(std::move(params), options, "Adam") {}
+      : detail::AdamBase<T, false>(std::move(params), options, "Adam") {}
 };
 
 }  // namespace gatedrccb::optim

@@ -5,20 +5,17 @@
 
 namespace gatedrccb::optim {
 
-struct AdamWOptions {
-  explicit AdamWOptions(double lr = 1e-3) : lr_(lr) {}
-  GATEDRCCB_OPTIM_ARG(double, lr);
-  GATEDRCCB_OPTIM_ARG(AdamBetas, betas) = std::make_tuple(0.9, 0.999);
-  GATEDRCCB_OPTIM_ARG(double, eps) = 1e-8;
-  GATEDRCCB_OPTIM_ARG(double, weight_decay) = 1e-2;
-  GATEDRCCB_OPTIM_ARG(bool, amsgrad) = false;
+// Adam's options with AdamW's default weight decay. The setters (inherited) return AdamOptions&, which AdamW takes:
+// `AdamWOptions(lr).betas({b1, b2})` keeps the 1e-2 unless weight_decay(..) sets another.
+struct AdamWOptions : AdamOptions {
+  explicit AdamWOptions(double lr = 1e-3) : AdamOptions(lr, 1e-2) {}
 };
 
 template <class T>
-class AdamW : public detail::AdamBase<T, AdamWOptions, true> {
+class AdamW : public detail::AdamBase<T, true> {
  public:
-  AdamW(std::vector<Tensor<T>> params, AdamWOptions options = AdamWOptions())
-      : detail::AdamBase<T, AdamWOptions, true>(std::move(params), options, "AdamW") {}
+  AdamW(std::vector<Tensor<T>> params, AdamOptions options = AdamWOptions())
+      : detail::AdamBase<T, true>(std::move(params), options, "AdamW") {}
 };
 
 }  // namespace gatedrccb::optim

@@ -55,6 +55,7 @@ double clip_grad_norm_(const std::vector<Tensor<T>>& parameters, double max_norm
     parallel_for(0, g.numel(), 65536, [&](int64_t a, int64_t b) {
       for (int64_t i = a; i < b; ++i) d[i] *= c;
     });
+    g.bump_version();
   }
   return total;
 }

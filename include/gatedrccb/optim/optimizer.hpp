@@ -3,7 +3,8 @@
 //
 // Parameters are leaf tensors with requires_grad; step() updates param.data() in place under NoGradGuard and skips
 // parameters whose grad() is undefined (as PyTorch skips `p.grad is None`). Every update is elementwise, so its
-// result does not depend on the thread count.
+// result does not depend on the thread count. Each updated parameter's version is bumped, so a backward through a
+// graph recorded before the step (which saved the old values) throws instead of mixing old and new weights.
 //
 // state_dict(): an OptimizerState<T>, a plain struct of
 //   - scalars: (name, double) pairs: the hyper-parameters ("lr", "momentum", "beta1", ...) and per-parameter step
@@ -20,12 +21,12 @@
 
 #include "../core/autograd.hpp"
 #include "../core/error.hpp"
+#include "../core/named_tensors.hpp"
 #include "../core/tensor.hpp"
 
 namespace gatedrccb::optim {
 
-template <class T>
-using NamedTensors = std::vector<std::pair<std::string, Tensor<T>>>;
+using gatedrccb::NamedTensors;
 
 template <class T>
 struct OptimizerState {

@@ -63,6 +63,7 @@ class SGD : public Optimizer<T> {
           pd[i] = std::fma(d, neg_lr, pd[i]);
         }
       });
+      p.bump_version();
     }
   }
 

@@ -1,35 +1,31 @@
 #pragma once
 // Module weights as safetensors files, under PyTorch's state_dict names (module.state_dict(): parameters and
 // buffers with dotted names), so a file written by torch's ecosystem (safetensors.torch.save_file(model.state_dict()))
-// for a module with the same names loads as is, and ours load into PyTorch.
+// for a module with the same names loads as is, and ours load into PyTorch. The functions keep their io:: names
+// (io::load_state_dict, io::save_state_dict); they live beside nn/ because they know modules, which io/ (file
+// formats of named tensors only) must not.
 //
 // load_state_dict(module, path, strict = true): reads every tensor (converted to T; non-finite values are an
 // error), then checks the names against module.state_dict(). A key of the module absent from the file is
 // "missing", a key of the file absent from the module "unexpected", a key present in both with different shapes
 // "mis-shaped". Mis-shaped keys always throw (as in PyTorch); with strict, missing and unexpected keys throw too.
-// The one error lists all three kinds, in PyTorch's words. Nothing is copied unless the whole check passes; then the
-// values are copied INTO the module's registered tensors (the handles the layers hold stay the same).
+// A tensor registered under several names (a shared submodule) is missing only when the file holds none of its
+// names: a file with one alias loads, strict or not (a deliberate extension of PyTorch, which wants them all); a
+// file holding several aliases of one tensor with different values is an error. The one error lists every problem,
+// in PyTorch's words. Nothing is copied unless the whole check passes; then the values are copied INTO the module's
+// registered tensors (the handles the layers hold stay the same) and each tensor's version is bumped (a graph
+// recorded before refuses to backward through the old values).
 // Returns the missing and unexpected keys (empty when strict).
-// save_state_dict(module, path): module.state_dict() as F32/F64 with metadata {"format": "pt"} (as
+// save_state_dict(module, path): module.state_dict() (every alias) as F32/F64 with metadata {"format": "pt"} (as
 // safetensors.torch writes), atomically.
-//
-// save_optimizer_state(optimizer, path) / load_optimizer_state(optimizer, path): an optimizer's state_dict() (see
-// optim/optimizer.hpp) as a safetensors file: its tensors under their names ("state.0.exp_avg", ...), its scalars
-// (hyper-parameters, step counts) in __metadata__ as "scalar.<name>" -> 17 significant digits ("%.17g", exact round trip),
-// plus {"format": "gatedrccb-optimizer", "optimizer": "Adam"}. Loading checks the format, the optimizer's kind,
-// every scalar's text and every tensor (through the optimizer's own load_state_dict) before changing anything.
-#include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <memory>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "../core/autograd.hpp"
-#include "../nn/module.hpp"
-#include "../optim/optimizer.hpp"
-#include "safetensors.hpp"
+#include "../io/safetensors.hpp"
+#include "module.hpp"
 
 namespace gatedrccb::io {
 
@@ -54,6 +50,7 @@ void copy_into(Tensor<T>& dst, const Tensor<T>& src) {
     T* d = dst.strided_data();
     gatedrccb::detail::for_each_offset(dst, [&](int64_t off, int64_t i) { d[off] = s[i]; });
   }
+  dst.bump_version();
 }
 
 }  // namespace detail
@@ -62,45 +59,69 @@ void copy_into(Tensor<T>& dst, const Tensor<T>& src) {
 template <class T>
 LoadStateDictResult load_state_dict(nn::Module<T>& module, const TensorMap<T>& tensors, bool strict = true,
                                     const std::string& source = "state dict") {
-  auto own = module.state_dict();
-  LoadStateDictResult res;
-  std::vector<std::string> misshaped;
-  std::vector<std::pair<Tensor<T>*, const Tensor<T>*>> copies;
-  for (auto& kv : own) {
-    const Tensor<T>* src = nullptr;
+  const auto own = module.state_dict();
+  auto find = [&](const std::string& key) -> const Tensor<T>* {
     for (auto& f : tensors)
-      if (f.first == kv.first) {
-        src = &f.second;
-        break;
-      }
-    if (!src) {
-      res.missing_keys.push_back(kv.first);
-    } else if (!src->defined() || src->shape() != kv.second.shape()) {
+      if (f.first == key) return &f.second;
+    return nullptr;
+  };
+  LoadStateDictResult res;
+  std::vector<std::string> misshaped, conflicts;
+  // Per module tensor (aliases share one impl): the first alias the file holds, copied once.
+  struct Target {
+    const TensorImpl<T>* impl;
+    Tensor<T> dst;
+    const Tensor<T>* src;
+    std::string key;
+  };
+  std::vector<Target> targets;
+  auto target_of = [&](const Tensor<T>& t) -> Target* {
+    for (auto& tg : targets)
+      if (tg.impl == t.impl().get()) return &tg;
+    return nullptr;
+  };
+  for (auto& kv : own) {
+    if (!target_of(kv.second)) targets.push_back({kv.second.impl().get(), kv.second, nullptr, kv.first});
+    Target& tg = *target_of(kv.second);
+    const Tensor<T>* src = find(kv.first);
+    if (!src) continue;
+    if (!src->defined() || src->shape() != kv.second.shape()) {
       misshaped.push_back("size mismatch for " + kv.first + ": copying a param with shape " +
                           shape_str(src->defined() ? src->shape() : Shape{}) +
                           " from checkpoint, the shape in current model is " + shape_str(kv.second.shape()));
-    } else {
-      copies.emplace_back(&kv.second, src);
+    } else if (!tg.src) {
+      tg.src = src;
+      tg.key = kv.first;
+    } else if (tg.src->to_vector() != src->to_vector()) {
+      conflicts.push_back("\"" + tg.key + "\" and \"" + kv.first +
+                          "\" name one shared tensor but hold different values in the checkpoint");
     }
+  }
+  for (auto& kv : own) {
+    const Target& tg = *target_of(kv.second);
+    if (!tg.src && !find(kv.first)) res.missing_keys.push_back(kv.first);
   }
   for (auto& f : tensors) {
     bool known = false;
     for (auto& kv : own) known = known || kv.first == f.first;
     if (!known) res.unexpected_keys.push_back(f.first);
   }
+  // An alias that is mis-shaped makes its tensor fail anyway; the others are missing only without any alias.
   const bool fail_keys = strict && (!res.missing_keys.empty() || !res.unexpected_keys.empty());
-  if (fail_keys || !misshaped.empty()) {
+  if (fail_keys || !misshaped.empty() || !conflicts.empty()) {
     std::string msg = "Error(s) in loading state_dict for " + module.type_name() + ":";
     if (strict && !res.missing_keys.empty()) msg += "\n\tMissing key(s) in state_dict: " + detail::quoted_list(res.missing_keys) + ".";
     if (strict && !res.unexpected_keys.empty())
       msg += "\n\tUnexpected key(s) in state_dict: " + detail::quoted_list(res.unexpected_keys) + ".";
     for (auto& m : misshaped) msg += "\n\t" + m + ".";
+    for (auto& c : conflicts) msg += "\n\t" + c + ".";
     fail("load_state_dict", "'", source, "': ", msg);
   }
   NoGradGuard ng;
-  for (auto& c : copies) {
-    const Tensor<T> s = c.second->detached_contiguous();
-    detail::copy_into(*c.first, s);
+  for (auto& tg : targets) {
+    if (!tg.src) continue;
+    const Tensor<T> s = tg.src->detached_contiguous();
+    detail::copy_into(tg.dst, s);
   }
   return res;
 }
@@ -126,50 +147,6 @@ template <class M, class = std::enable_if_t<std::is_base_of_v<nn::Module<typenam
 void save_state_dict(const std::shared_ptr<M>& module, const std::string& path) {
   check(bool(module), "save_state_dict", "'", path, "': the module is null");
   save_state_dict<typename M::value_type>(*module, path);
-}
-
-template <class T>
-void save_optimizer_state(const optim::Optimizer<T>& optimizer, const std::string& path) {
-  const optim::OptimizerState<T> st = optimizer.state_dict();
-  Metadata meta = {{"format", "gatedrccb-optimizer"}, {"optimizer", optimizer.name()}};
-  for (auto& kv : st.scalars) {
-    char buf[40];
-    std::snprintf(buf, sizeof(buf), "%.17g", kv.second);
-    meta.emplace_back("scalar." + kv.first, buf);
-  }
-  save_safetensors<T>(path, st.tensors, meta);
-}
-
-template <class T>
-void load_optimizer_state(optim::Optimizer<T>& optimizer, const std::string& path) {
-  const char* op = "load_optimizer_state";
-  auto content = read_safetensors<T>(path, /*allow_nonfinite=*/false);
-  optim::OptimizerState<T> st;
-  st.tensors = std::move(content.tensors);
-  bool format_ok = false, kind_ok = false;
-  for (auto& kv : content.metadata) {
-    if (kv.first == "format") {
-      format_ok = kv.second == "gatedrccb-optimizer";
-    } else if (kv.first == "optimizer") {
-      kind_ok = kv.second == optimizer.name();
-      if (!kind_ok)
-        detail::file_fail(op, path, "holds the state of a ", kv.second, " optimizer, not ", optimizer.name());
-    } else if (kv.first.rfind("scalar.", 0) == 0) {
-      const char* b = kv.second.c_str();
-      char* e = nullptr;
-      const double v = std::strtod(b, &e);
-      if (kv.second.empty() || e != b + kv.second.size() || !std::isfinite(v))
-        detail::file_fail(op, path, "scalar '", kv.first.substr(7), "' is not a finite number ('", kv.second, "')");
-      st.scalars.emplace_back(kv.first.substr(7), v);
-    }
-  }
-  if (!format_ok) detail::file_fail(op, path, "not an optimizer state (metadata format is not gatedrccb-optimizer)");
-  if (!kind_ok) detail::file_fail(op, path, "the metadata does not name the optimizer");
-  try {
-    optimizer.load_state_dict(st);
-  } catch (const Error& e) {
-    detail::file_fail(op, path, e.what());
-  }
 }
 
 }  // namespace gatedrccb::io
