@@ -294,16 +294,19 @@ inline void grad_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0,
   // The left-gradient sums alternate between two register sets (taps 0, 1 and 2, 3): a chain of 2·K instead of
   // 4·K dependent FMAs per vector.
   Lanes<T> av[NV], gv[NV], gw[NV];
+  GATEDRCCB_UNROLL
   for (int m = 0; m < NV; ++m) {
     if (WithD) av[m] = Lanes<T>::load(a + c0 + m * L);
     if (WithL) gv[m] = Lanes<T>::load(out + c0 + m * L), gw[m] = Lanes<T>::zero();
   }
   for (int64_t k = 0; k < K; ++k) {
     const T* const* r = ct[k].r;
+    GATEDRCCB_UNROLL
     for (int j = 0; j < 4; ++j) {
       const T* rj = r[j] + c0;
       const T sj = WithL ? s[4 * k + j] : T(0);
       Lanes<T> d = Lanes<T>::zero();
+      GATEDRCCB_UNROLL
       for (int m = 0; m < NV; ++m) {
         const Lanes<T> rv = Lanes<T>::load(rj + m * L);
         if (WithD) d += av[m] * rv;
@@ -317,8 +320,10 @@ inline void grad_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0,
       if (WithD) D[k * ldd + j] = first ? d : D[k * ldd + j] + d;
     }
   }
-  if (WithL)
+  if (WithL) {
+    GATEDRCCB_UNROLL
     for (int m = 0; m < NV; ++m) (gv[m] + gw[m]).store(out + c0 + m * L);
+  }
 }
 
 // grad_chunk over channels [c0, c0 + n) of one pixel: whole vectors in chunks of 4, 2, 1 (D as lane partials), the
@@ -358,11 +363,13 @@ template <class T, int NV>
 inline void fwd_chunk(const T* a, const CandTaps<T>* ct, int64_t K, int64_t c0, Lanes<T>* acc, bool first) {
   constexpr int L = Lanes<T>::L;
   Lanes<T> av[NV];
+  GATEDRCCB_UNROLL
   for (int m = 0; m < NV; ++m) av[m] = Lanes<T>::load(a + c0 + m * L);
   for (int64_t k = 0; k < K; ++k) {
     const T* const* r = ct[k].r;
     const T* w = ct[k].t.w;
     Lanes<T> s = Lanes<T>::zero();
+    GATEDRCCB_UNROLL
     for (int m = 0; m < NV; ++m) {
       const int64_t c = c0 + m * L;
       s += av[m] * ((w[0] * Lanes<T>::load(r[0] + c) + w[1] * Lanes<T>::load(r[1] + c)) +
@@ -377,9 +384,11 @@ template <class T, int NV>
 inline void fwd_chunk_warp(const T* a, const T* const* wq, int64_t K, int64_t c0, Lanes<T>* acc, bool first) {
   constexpr int L = Lanes<T>::L;
   Lanes<T> av[NV];
+  GATEDRCCB_UNROLL
   for (int m = 0; m < NV; ++m) av[m] = Lanes<T>::load(a + c0 + m * L);
   for (int64_t k = 0; k < K; ++k) {
     Lanes<T> s = Lanes<T>::zero();
+    GATEDRCCB_UNROLL
     for (int m = 0; m < NV; ++m) s += av[m] * Lanes<T>::load(wq[k] + c0 + m * L);
     acc[k] = first ? s : acc[k] + s;
   }

@@ -17,7 +17,7 @@
 
 #include "../core/parallel.hpp"
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || defined(__AVX2__)
 #include <immintrin.h>
 #endif
 
@@ -28,6 +28,25 @@ namespace detail {
 #define GATEDRCCB_CORR_VEC 1
 #else
 #define GATEDRCCB_CORR_VEC 0
+#endif
+// Without AVX-512 but with AVX2 (most x86 CPUs of the last ten years): Lanes<T> as two native 256-bit halves. A
+// 512-bit vector-extension type without AVX-512 is lowered through the stack (four 128-bit stores, one 256-bit
+// load: a failed store forward per operation), which made the correlation kernels 2-3x slower than this.
+#if !GATEDRCCB_CORR_VEC && defined(__AVX2__) && (defined(__GNUC__) || defined(__clang__))
+#define GATEDRCCB_CORR_AVX2 1
+#else
+#define GATEDRCCB_CORR_AVX2 0
+#endif
+
+// Before a loop over a compile-time number of vectors: unrolled at -O2 too. GCC 12 unrolls such loops only at -O3,
+// and a loop left rolled keeps the register-held vectors (NV of them) in memory: compiled by hand at -O2, the
+// correlation forward took 1.6x the CPU time of -O3 (bench/correlation.md, "Build flags").
+#if defined(__clang__)
+#define GATEDRCCB_UNROLL _Pragma("unroll")
+#elif defined(__GNUC__)
+#define GATEDRCCB_UNROLL _Pragma("GCC unroll 16")
+#else
+#define GATEDRCCB_UNROLL
 #endif
 
 template <class T>
@@ -54,6 +73,36 @@ struct Lanes {
   T sum() const {
     T t[L];
     std::memcpy(t, &v, sizeof t);
+    T s = T(0);
+    for (int l = 0; l < L; ++l) s += t[l];
+    return s;
+  }
+#elif GATEDRCCB_CORR_AVX2
+  typedef T half_t __attribute__((vector_size(32)));
+  half_t lo, hi;  // lanes [0, L/2) and [L/2, L)
+  static Lanes zero() { return Lanes{half_t{}, half_t{}}; }
+  static Lanes load(const T* p) {
+    Lanes r;
+    std::memcpy(&r.lo, p, sizeof r.lo);
+    std::memcpy(&r.hi, p + L / 2, sizeof r.hi);
+    return r;
+  }
+  void store(T* p) const {
+    std::memcpy(p, &lo, sizeof lo);
+    std::memcpy(p + L / 2, &hi, sizeof hi);
+  }
+  Lanes& operator+=(const Lanes& o) {
+    lo += o.lo, hi += o.hi;
+    return *this;
+  }
+  friend Lanes operator+(const Lanes& a, const Lanes& b) { return Lanes{a.lo + b.lo, a.hi + b.hi}; }
+  friend Lanes operator-(const Lanes& a, const Lanes& b) { return Lanes{a.lo - b.lo, a.hi - b.hi}; }
+  friend Lanes operator*(const Lanes& a, const Lanes& b) { return Lanes{a.lo * b.lo, a.hi * b.hi}; }
+  friend Lanes operator*(T s, const Lanes& b) { return Lanes{s * b.lo, s * b.hi}; }
+  T sum() const {
+    T t[L];
+    std::memcpy(t, &lo, sizeof lo);
+    std::memcpy(t + L / 2, &hi, sizeof hi);
     T s = T(0);
     for (int l = 0; l < L; ++l) s += t[l];
     return s;
@@ -155,6 +204,35 @@ inline void reduce_lanes<float>(const Lanes<float>* v, int64_t n, float* sums) {
 }
 #endif
 
+#if GATEDRCCB_CORR_AVX2
+// reduce_lanes<float> with AVX2, in the summation tree of reduce16 above, so that a sum is bitwise the same as on
+// an AVX-512 CPU: p_l = v_l + v_{l+8}, q_m = p_m + p_{m+4}, r_n = q_n + q_{n+2}, sum = r_0 + r_1. Eight vectors at
+// a time: the 128-bit halves of p, then 64-bit pairs, then single lanes, as in reduce16.
+inline __m256 reduce8_avx2(const __m256* p) {
+  __m256 t[4], u[2];
+  for (int i = 0; i < 4; ++i)  // low half: q of p[i], high half: q of p[i + 4]
+    t[i] = _mm256_add_ps(_mm256_permute2f128_ps(p[i], p[i + 4], 0x20), _mm256_permute2f128_ps(p[i], p[i + 4], 0x31));
+  for (int i = 0; i < 2; ++i) {  // per half: r_0, r_1 of t[i], then of t[i + 2]
+    const __m256d x = _mm256_castps_pd(t[i]), y = _mm256_castps_pd(t[i + 2]);
+    u[i] = _mm256_add_ps(_mm256_castpd_ps(_mm256_unpacklo_pd(x, y)), _mm256_castpd_ps(_mm256_unpackhi_pd(x, y)));
+  }
+  return _mm256_add_ps(_mm256_shuffle_ps(u[0], u[1], 0x88), _mm256_shuffle_ps(u[0], u[1], 0xDD));
+}
+template <>
+inline void reduce_lanes<float>(const Lanes<float>* v, int64_t n, float* sums) {
+  // Lane of reduce8_avx2's result holding vector i's sum: per half {t0, t2, t1, t3} order.
+  static constexpr int lane[8] = {0, 2, 1, 3, 4, 6, 5, 7};
+  __m256 p[8];
+  alignas(32) float out[8];
+  for (int64_t i0 = 0; i0 < n; i0 += 8) {
+    const int64_t m = std::min<int64_t>(8, n - i0);
+    for (int64_t j = 0; j < 8; ++j) p[j] = j < m ? __m256(v[i0 + j].lo + v[i0 + j].hi) : _mm256_setzero_ps();
+    _mm256_store_ps(out, reduce8_avx2(p));
+    for (int64_t j = 0; j < m; ++j) sums[i0 + j] = out[lane[j]];
+  }
+}
+#endif
+
 // dst[c·lds + r] = src[r·lss + c] for r < rows, c < cols (a rows × cols tile, both at most 16).
 template <class T>
 inline void transpose_tile(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
@@ -197,6 +275,38 @@ inline void transpose_tile16(const float* src, int64_t lss, float* dst, int64_t 
 template <>
 inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int64_t lds, int64_t rows, int64_t cols) {
   if (rows == 16 && cols == 16) return transpose_tile16(src, lss, dst, lds);
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+}
+#endif
+
+#if GATEDRCCB_CORR_AVX2
+// An 8×8 float tile in registers: interleave pairs of rows (32-bit, then 64-bit), then swap the 128-bit halves.
+inline void transpose_tile8(const float* src, int64_t lss, float* dst, int64_t lds) {
+  __m256 r[8], t[8];
+  for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(src + i * lss);
+  for (int i = 0; i < 8; i += 2) {
+    t[i] = _mm256_unpacklo_ps(r[i], r[i + 1]);
+    t[i + 1] = _mm256_unpackhi_ps(r[i], r[i + 1]);
+  }
+  for (int q = 0; q < 2; ++q) {  // rows 4q..4q+3 of columns {0,1,2,3} (low half) and {4,5,6,7} (high half)
+    r[4 * q + 0] = _mm256_shuffle_ps(t[4 * q], t[4 * q + 2], 0x44);
+    r[4 * q + 1] = _mm256_shuffle_ps(t[4 * q], t[4 * q + 2], 0xEE);
+    r[4 * q + 2] = _mm256_shuffle_ps(t[4 * q + 1], t[4 * q + 3], 0x44);
+    r[4 * q + 3] = _mm256_shuffle_ps(t[4 * q + 1], t[4 * q + 3], 0xEE);
+  }
+  for (int m = 0; m < 4; ++m) {
+    _mm256_storeu_ps(dst + m * lds, _mm256_permute2f128_ps(r[m], r[4 + m], 0x20));
+    _mm256_storeu_ps(dst + (4 + m) * lds, _mm256_permute2f128_ps(r[m], r[4 + m], 0x31));
+  }
+}
+template <>
+inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int64_t lds, int64_t rows, int64_t cols) {
+  if (rows == 16 && cols == 16) {
+    for (int a = 0; a < 16; a += 8)
+      for (int b = 0; b < 16; b += 8) transpose_tile8(src + a * lss + b, lss, dst + b * lds + a, lds);
+    return;
+  }
   for (int64_t r = 0; r < rows; ++r)
     for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
 }
