@@ -11,7 +11,10 @@
 
 #include "error.hpp"
 
-#if defined(GATEDRCCB_USE_OPENMP) && defined(_OPENMP)
+// Threads switch on with the compiler's own OpenMP (`-fopenmp` defines _OPENMP), so a program compiled by hand
+// with -fopenmp is threaded without a further define; GATEDRCCB_USE_OPENMP (what the CMake target defines) is now
+// redundant but harmless, and GATEDRCCB_NO_OPENMP keeps the library serial in an OpenMP program.
+#if defined(_OPENMP) && !defined(GATEDRCCB_NO_OPENMP)
 #include <omp.h>
 #define GATEDRCCB_HAS_OPENMP 1
 #else
