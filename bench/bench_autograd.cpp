@@ -1,6 +1,8 @@
 // Per-node autograd overhead in µs: a long chain of tiny ops (4-element tensors, so the arithmetic is negligible)
 // run without recording (no input requires grad), with recording, and its backward. The recording cost per node
-// is (recorded forward − plain forward) / nodes; the backward cost per node is backward time / nodes.
+// is (recorded forward − plain forward) / nodes; the backward cost per node is backward time / nodes. Then one
+// linear and one conv2d forward+backward of network size, where the engine's bookkeeping (recording, version
+// checks of the saved tensors, the backward pass's scheduling) should vanish next to the kernels.
 //
 //   bench_autograd [out.json]
 #include <algorithm>
@@ -11,6 +13,8 @@
 #include <gatedrccb/core.hpp>
 #include <gatedrccb/ops/activation.hpp>
 #include <gatedrccb/ops/arithmetic.hpp>
+#include <gatedrccb/ops/conv2d.hpp>
+#include <gatedrccb/ops/matmul.hpp>
 #include <gatedrccb/ops/reduce.hpp>
 
 #include "bench_util.hpp"
@@ -33,6 +37,7 @@ TF chain(const TF& x, const TF& w) {
 
 int main(int argc, char** argv) {
   const std::string json = argc > 1 ? argv[1] : "bench_autograd.json";
+  const int threads = gr::get_num_threads();
   gr::set_num_threads(1);  // tiny tensors: parallel_for makes one block anyway
   const int64_t nodes = 3 * kSteps + 1;
   const std::string shape = "[4] x " + std::to_string(nodes) + " nodes";
@@ -78,6 +83,24 @@ int main(int argc, char** argv) {
   per_node("per node: op, no recording", us_op);
   per_node("per node: recording overhead", us_rec);
   per_node("per node: backward", us_back);
+
+  // Network-size ops, forward + backward with every input requiring grad, on the default thread count.
+  gr::set_num_threads(threads);
+  gr::Generator gen(7);
+  auto leaf = [&](const gr::Shape& s) { return TF::randn(s, gen).requires_grad_(); };
+  auto fwd_bwd = [&](const char* name, const std::string& sh, const std::function<TF()>& f) {
+    bench::Timing t = bench::time_it([&] {
+      TF loss = f();
+      loss.backward();
+      bench::do_not_optimize(loss);
+    });
+    rep.add({name, sh, threads, t, 0, 0, 0, ""});
+  };
+  TF lx = leaf({1024, 256}), lw = leaf({256, 256}), lb = leaf({256});
+  fwd_bwd("linear forward+backward", "[1024,256] x [256,256]", [&] { return gr::sum(gr::linear(lx, lw, lb)); });
+  TF cx = leaf({1, 32, 64, 128}), cw = leaf({32, 32, 3, 3}), cb = leaf({32});
+  fwd_bwd("conv2d 3x3 forward+backward", "[1,32,64,128] * [32,32,3,3]",
+          [&] { return gr::sum(gr::conv2d(cx, cw, cb, 1, 1)); });
   rep.write_json(json);
   std::printf("JSON written to %s\n", json.c_str());
   return 0;
