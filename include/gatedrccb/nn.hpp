@@ -9,4 +9,8 @@
 #include "nn/module.hpp"
 #include "nn/normalization.hpp"
 #include "nn/pooling.hpp"
+// Checkpoint files need the I/O libraries: included when GATEDRCCB_WITH_IO is defined (the
+// gatedrccb::io target defines it), or include them by name.
+#if defined(GATEDRCCB_WITH_IO)
 #include "nn/state_dict.hpp"
+#endif

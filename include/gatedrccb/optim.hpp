@@ -6,4 +6,8 @@
 #include "optim/lr_scheduler.hpp"
 #include "optim/optimizer.hpp"
 #include "optim/sgd.hpp"
+// Checkpoint files need the I/O libraries: included when GATEDRCCB_WITH_IO is defined (the
+// gatedrccb::io target defines it), or include them by name.
+#if defined(GATEDRCCB_WITH_IO)
 #include "optim/state_file.hpp"
+#endif
