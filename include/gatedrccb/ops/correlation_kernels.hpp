@@ -49,6 +49,14 @@ namespace detail {
 #define GATEDRCCB_UNROLL
 #endif
 
+// Small register kernels called per tile: inlined at -O2 too (GCC 12 at -O2 kept transpose_tile8 a call per 8×8
+// tile, 9 % of a forward pass's samples).
+#if defined(__GNUC__) || defined(__clang__)
+#define GATEDRCCB_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define GATEDRCCB_ALWAYS_INLINE inline
+#endif
+
 template <class T>
 struct Lanes {
   static constexpr int L = int(64 / sizeof(T));
@@ -208,7 +216,7 @@ inline void reduce_lanes<float>(const Lanes<float>* v, int64_t n, float* sums) {
 // reduce_lanes<float> with AVX2, in the summation tree of reduce16 above, so that a sum is bitwise the same as on
 // an AVX-512 CPU: p_l = v_l + v_{l+8}, q_m = p_m + p_{m+4}, r_n = q_n + q_{n+2}, sum = r_0 + r_1. Eight vectors at
 // a time: the 128-bit halves of p, then 64-bit pairs, then single lanes, as in reduce16.
-inline __m256 reduce8_avx2(const __m256* p) {
+GATEDRCCB_ALWAYS_INLINE __m256 reduce8_avx2(const __m256* p) {
   __m256 t[4], u[2];
   for (int i = 0; i < 4; ++i)  // low half: q of p[i], high half: q of p[i + 4]
     t[i] = _mm256_add_ps(_mm256_permute2f128_ps(p[i], p[i + 4], 0x20), _mm256_permute2f128_ps(p[i], p[i + 4], 0x31));
@@ -282,7 +290,7 @@ inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int
 
 #if GATEDRCCB_CORR_AVX2
 // An 8×8 float tile in registers: interleave pairs of rows (32-bit, then 64-bit), then swap the 128-bit halves.
-inline void transpose_tile8(const float* src, int64_t lss, float* dst, int64_t lds) {
+GATEDRCCB_ALWAYS_INLINE void transpose_tile8(const float* src, int64_t lss, float* dst, int64_t lds) {
   __m256 r[8], t[8];
   for (int i = 0; i < 8; ++i) r[i] = _mm256_loadu_ps(src + i * lss);
   for (int i = 0; i < 8; i += 2) {
