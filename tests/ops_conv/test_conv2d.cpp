@@ -274,14 +274,14 @@ TEST_CASE("conv2d: the fp32 SIMD kernels agree with the portable path and the de
     TD ref = naive_conv(xd, wd, bd, c.o);
     std::vector<std::vector<float>> res[2];
     for (int simd = 0; simd < 2; ++simd) {
-      gatedrccb::detail::conv_avx512_enabled() = simd == 1;
+      gatedrccb::kernels::conv_avx512_enabled() = simd == 1;
       TF x = to_float(xd).requires_grad_(), w = to_float(wd).requires_grad_();
       TF b = c.bias ? to_float(bd).requires_grad_() : TF();
       TF y = gatedrccb::conv2d(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups);
       y.backward(to_float(gradcheck::uniform(y.shape(), 77)));
       res[simd] = {y.to_vector(), x.grad().to_vector(), w.grad().to_vector()};
     }
-    gatedrccb::detail::conv_avx512_enabled() = true;
+    gatedrccb::kernels::conv_avx512_enabled() = true;
     auto rv = ref.to_vector();
     // fp32 rounding grows like the square root of the sum's length: the tolerance too, past K = 256. atol = rtol:
     // the outputs' O(1) scale (see check_close in conv_reference.hpp).
@@ -302,7 +302,7 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
     for (int64_t W : {7, 17}) {
     CAPTURE(simd);
     CAPTURE(W);
-    gatedrccb::detail::conv_avx512_enabled() = simd == 1;
+    gatedrccb::kernels::conv_avx512_enabled() = simd == 1;
     gatedrccb::Generator g(21);
     for (int64_t N : {8, 10}) {
       TF x = TF::randn({N, 5, 6, W}, g), w = TF::randn({4, 5, 3, 3}, g).requires_grad_();
@@ -314,7 +314,7 @@ TEST_CASE("conv2d: weight gradient right after a larger batch (no stale partial 
       REQUIRE_ALL_CLOSE(got, ref, 1e-4, 1e-4);
     }
   }
-  gatedrccb::detail::conv_avx512_enabled() = true;
+  gatedrccb::kernels::conv_avx512_enabled() = true;
 }
 
 TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definition, for 1 and 2 threads") {
@@ -351,7 +351,7 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
     const auto ref = naive_weight_grad(xd, gyd, c.w, c.o);
     for (int64_t tile : {0, 1, 300}) {
       CAPTURE(tile);
-      gatedrccb::detail::conv_wg_tile_floats() = tile;
+      gatedrccb::kernels::conv_wg_tile_floats() = tile;
       std::vector<float> got[2];
       for (int nt : {1, 2}) {
         gatedrccb::set_num_threads(nt);
@@ -364,7 +364,7 @@ TEST_CASE("conv2d: the fp32 weight gradient's blockings agree with the definitio
       CHECK(got[0] == got[1]);
     }
   }
-  gatedrccb::detail::conv_wg_tile_floats() = 0;
+  gatedrccb::kernels::conv_wg_tile_floats() = 0;
   gatedrccb::set_num_threads(saved);
 }
 
@@ -380,8 +380,9 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
       {"groups 2 s2 dilation 2", {1, 4, 33, 41}, {6, 2, 3, 3}, true, {2, 2, 2, 2}},
   };
   namespace d = gatedrccb::detail;
+  namespace k = gatedrccb::kernels;
   uint64_t seed = 2100;
-  const int64_t saved_tile = d::conv_tile_target();
+  const int64_t saved_tile = k::conv_tile_target();
   for (const auto& c : cs) {
     const std::string name = c.name;
     CAPTURE(name);
@@ -390,10 +391,10 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
     const auto ref = naive_conv(xd, wd, bd, c.o).to_vector();
     for (int64_t tile : {0, 3000}) {  // default tiles, and tiles of a few output rows (several blocks per image)
       CAPTURE(tile);
-      d::conv_tile_target() = tile;
+      k::conv_tile_target() = tile;
       std::vector<float> got[2];
       for (int local = 0; local < 2; ++local) {
-        d::conv_local_copy_floats() = local ? int64_t(1) << 40 : -1;
+        k::conv_local_copy_floats() = local ? int64_t(1) << 40 : -1;
         const TF y = gatedrccb::conv2d(to_float(xd), to_float(wd), to_float(bd), c.o.stride, c.o.padding,
                                        c.o.dilation, c.o.groups);
         got[local] = y.to_vector();
@@ -402,8 +403,8 @@ TEST_CASE("conv2d: the implicit forward's per-block local copy gives the whole-i
       REQUIRE_ALL_CLOSE(got[1], ref, 1e-5, 1e-5);
     }
   }
-  d::conv_local_copy_floats() = 0;
-  d::conv_tile_target() = saved_tile;
+  k::conv_local_copy_floats() = 0;
+  k::conv_tile_target() = saved_tile;
 }
 
 #if GATEDRCCB_CONV_AVX512
@@ -418,9 +419,10 @@ TEST_CASE("conv2d: the pointwise forward reads x in place, bitwise the phase cop
       {"one row of 17", {1, 20, 1, 17}, {9, 20, 1, 1}, true, {}},
   };
   namespace d = gatedrccb::detail;
+  namespace k = gatedrccb::kernels;
   uint64_t seed = 2300;
-  const int64_t saved_tile = d::conv_tile_target();
-  d::conv_local_copy_floats() = -1;  // never the per-block copy: the whole-image copy or x in place
+  const int64_t saved_tile = k::conv_tile_target();
+  k::conv_local_copy_floats() = -1;  // never the per-block copy: the whole-image copy or x in place
   for (const auto& c : cs) {
     const std::string name = c.name;
     CAPTURE(name);
@@ -430,23 +432,23 @@ TEST_CASE("conv2d: the pointwise forward reads x in place, bitwise the phase cop
     const TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
     for (int64_t tile : {0, 300}) {
       CAPTURE(tile);
-      d::conv_tile_target() = tile;
-      d::ConvSpec s = d::conv_spec(x, w, b, 1, 0, 1, c.o.groups, d::ConvPath::Auto);
+      k::conv_tile_target() = tile;
+      k::ConvSpec s = d::conv_spec(x, w, b, 1, 0, 1, c.o.groups, d::ConvPath::Auto);
       REQUIRE(s.pointwise);
-      REQUIRE(d::implicit_forward_ok(s));
+      REQUIRE(k::implicit_forward_ok(s));
       std::vector<float> got[2];
       for (int inplace = 0; inplace < 2; ++inplace) {
         s.pointwise = inplace == 1;
         TF y = TF::empty(naive_conv(xd, wd, bd, c.o).shape());
-        d::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+        k::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
         got[inplace] = y.to_vector();
       }
       CHECK(got[0] == got[1]);
       REQUIRE_ALL_CLOSE(got[1], ref, 1e-5, 1e-5);
     }
   }
-  d::conv_local_copy_floats() = 0;
-  d::conv_tile_target() = saved_tile;
+  k::conv_local_copy_floats() = 0;
+  k::conv_tile_target() = saved_tile;
 }
 
 TEST_CASE("conv2d: the 1x1 input gradient with >= 192 output channels runs as a forward reading gY in place") {
@@ -459,6 +461,7 @@ TEST_CASE("conv2d: the 1x1 input gradient with >= 192 output channels runs as a 
       {"groups 2, batch 2, 80->600 at 5x33", {2, 80, 5, 33}, {600, 40, 1, 1}, false, {1, 0, 1, 2}},
   };
   namespace d = gatedrccb::detail;
+  namespace k = gatedrccb::kernels;
   uint64_t seed = 2500;
   for (const auto& c : cs) {
     const std::string name = c.name;
@@ -468,14 +471,14 @@ TEST_CASE("conv2d: the 1x1 input gradient with >= 192 output channels runs as a 
     const TF w = to_float(wd), gy = to_float(gyd);
     TF x = to_float(xd).requires_grad_();
     gatedrccb::conv2d(x, w, TF(), 1, 0, 1, c.o.groups).backward(gy);
-    d::ConvSpec s = d::conv_spec(x, w, TF(), 1, 0, 1, c.o.groups, d::ConvPath::Auto);
+    k::ConvSpec s = d::conv_spec(x, w, TF(), 1, 0, 1, c.o.groups, d::ConvPath::Auto);
     REQUIRE(s.pointwise);
-    REQUIRE(d::implicit_backward_input_ok(s));
+    REQUIRE(k::implicit_backward_input_ok(s));
     std::vector<float> got[2];
     for (int inplace = 0; inplace < 2; ++inplace) {
       s.pointwise = inplace == 1;
       TF gk = TF::empty(x.shape());
-      d::conv_backward_input_implicit_avx512(s, gy.data(), w.data(), gk.data());
+      k::conv_backward_input_implicit_avx512(s, gy.data(), w.data(), gk.data());
       got[inplace] = gk.to_vector();
     }
     CHECK(got[0] == got[1]);

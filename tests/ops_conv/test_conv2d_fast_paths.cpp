@@ -36,6 +36,7 @@ using gatedrccb::Shape;
 using TD = gatedrccb::Tensor<double>;
 using TF = gatedrccb::Tensor<float>;
 namespace d = gatedrccb::detail;
+namespace k = gatedrccb::kernels;
 
 namespace {
 
@@ -136,75 +137,75 @@ Results run_op(const TD& xd, const TD& wd, const TD& bd, const TD& gyd, const Op
 void check_paths(const Case& c, const TD& xd, const TD& wd, const TD& bd, const TD& gyd, const Results& op) {
   const TF x = to_float(xd), w = to_float(wd), b = to_float(bd), gy = to_float(gyd);
   const float* bp = b.defined() ? b.data() : nullptr;
-  const d::ConvSpec s = d::conv_spec(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, d::ConvPath::Auto);
+  const k::ConvSpec s = d::conv_spec(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, d::ConvPath::Auto);
   const bool dw = c.fwd == Fwd::DwAvx || c.fwd == Fwd::DwPortable;
   REQUIRE(s.depthwise == dw);
   TF y = TF::empty({s.N, s.Cout, s.g.Ho, s.g.Wo}), gx = TF::empty(x.shape()), gw = TF::empty(w.shape());
   if (dw) {
-    REQUIRE(d::dw_avx512_ok(s) == (c.fwd == Fwd::DwAvx));
+    REQUIRE(k::dw_avx512_ok(s) == (c.fwd == Fwd::DwAvx));
     REQUIRE(c.bin == (c.fwd == Fwd::DwAvx ? Bin::DwAvx : Bin::DwPortable));
     REQUIRE((c.wg == Wg::Dw3x3) == (c.fwd == Fwd::DwAvx && s.g.kh == 3 && s.g.kw == 3));
     if (c.fwd == Fwd::DwAvx) {
-      d::conv_forward_depthwise_avx512(s, x.data(), w.data(), bp, y.data());
+      k::conv_forward_depthwise_avx512(s, x.data(), w.data(), bp, y.data());
       CHECK(op.y == y.to_vector());
-      d::conv_backward_input_depthwise_avx512(s, gy.data(), w.data(), gx.data());
+      k::conv_backward_input_depthwise_avx512(s, gy.data(), w.data(), gx.data());
       CHECK(op.gx == gx.to_vector());
     }
     if (c.wg == Wg::Dw3x3) {
-      d::conv_backward_weight_depthwise_avx512<3, 3>(s, gy.data(), x.data(), gw.data());
+      k::conv_backward_weight_depthwise_avx512<3, 3>(s, gy.data(), x.data(), gw.data());
       CHECK(op.gw == gw.to_vector());
     }
     return;
   }
-  REQUIRE(!d::winograd_forward_ok(s));
-  REQUIRE(!d::winograd_weight_ok(s));
-  REQUIRE(d::implicit_forward_ok(s) == (c.fwd == Fwd::Implicit));
+  REQUIRE(!k::winograd_forward_ok(s));
+  REQUIRE(!k::winograd_weight_ok(s));
+  REQUIRE(k::implicit_forward_ok(s) == (c.fwd == Fwd::Implicit));
   if (c.fwd == Fwd::Implicit)
-    d::conv_forward_implicit_avx512(s, x.data(), w.data(), bp, y.data());
+    k::conv_forward_implicit_avx512(s, x.data(), w.data(), bp, y.data());
   else
-    d::conv_forward_avx512(s, x.data(), w.data(), bp, y.data());
+    k::conv_forward_avx512(s, x.data(), w.data(), bp, y.data());
   CHECK(op.y == y.to_vector());
   // The input gradient's dispatch (use_avx512_backward_input): as a forward with >= 32 input channels per group
   // at stride 1, by output phases where they apply and the padded gY is wide enough, else W_gᵀ · gY and col2im.
   const bool as_forward = !s.pointwise && s.Cg >= 32;
-  REQUIRE((as_forward && d::implicit_backward_input_ok(s)) == (c.bin == Bin::AsForward));
-  REQUIRE(!d::winograd_backward_input_ok(s));
+  REQUIRE((as_forward && k::implicit_backward_input_ok(s)) == (c.bin == Bin::AsForward));
+  REQUIRE(!k::winograd_backward_input_ok(s));
   if (c.bin == Bin::AsForward) {
-    d::conv_backward_input_implicit_avx512(s, gy.data(), w.data(), gx.data());
+    k::conv_backward_input_implicit_avx512(s, gy.data(), w.data(), gx.data());
   } else if (c.bin == Bin::Phased) {
     REQUIRE(as_forward);
-    REQUIRE(d::phased_backward_input_ok(s));
-    REQUIRE(d::conv_backward_input_phased_avx512(s, gy.data(), w.data(), gx.data()));
+    REQUIRE(k::phased_backward_input_ok(s));
+    REQUIRE(k::conv_backward_input_phased_avx512(s, gy.data(), w.data(), gx.data()));
   } else {
     // (a phased-eligible case whose padded gY is narrower than a vector falls back to this path)
-    if (as_forward && d::phased_backward_input_ok(s)) {
+    if (as_forward && k::phased_backward_input_ok(s)) {
       TF scratch = TF::empty(x.shape());
-      REQUIRE(!d::conv_backward_input_phased_avx512(s, gy.data(), w.data(), scratch.data()));
+      REQUIRE(!k::conv_backward_input_phased_avx512(s, gy.data(), w.data(), scratch.data()));
     }
-    d::conv_backward_input_avx512(s, gy.data(), w.data(), gx.data());
+    k::conv_backward_input_avx512(s, gy.data(), w.data(), gx.data());
   }
   CHECK(op.gx == gx.to_vector());
   REQUIRE(c.wg == Wg::Outer);
-  d::conv_backward_weight_outer_avx512(s, gy.data(), x.data(), gw.data());
+  k::conv_backward_weight_outer_avx512(s, gy.data(), x.data(), gw.data());
   CHECK(op.gw == gw.to_vector());
 }
 #endif
 
 void run_cases(const std::vector<Case>& cs, uint64_t seed) {
-  const int64_t saved_tile = d::conv_tile_target();
+  const int64_t saved_tile = k::conv_tile_target();
   for (const auto& c : cs) {
     const std::string name = c.name;
     CAPTURE(name);
-    d::conv_tile_target() = c.tile;
+    k::conv_tile_target() = c.tile;
     const TD xd = float_exact(c.x, seed++), wd = float_exact(c.w, seed++);
     const TD bd = c.bias ? float_exact({c.w[0]}, seed++) : TD();
     const TD gyd = float_exact(out_shape(c.x, c.w, c.o), seed++);
     const ConvRefs ref = conv_refs(xd, wd, bd, gyd, c.o);
     for (const bool simd : {true, false}) {
       CAPTURE(simd);
-      d::conv_avx512_enabled() = simd;
+      k::conv_avx512_enabled() = simd;
       const Results r = run_op(xd, wd, bd, gyd, c.o);
-      d::conv_avx512_enabled() = true;
+      k::conv_avx512_enabled() = true;
       check_fp32("y", r.y, ref.y);
       check_fp32("gx", r.gx, ref.gx);
       check_fp32("gw", r.gw, ref.gw);
@@ -224,7 +225,7 @@ void run_cases(const std::vector<Case>& cs, uint64_t seed) {
       }
     }
   }
-  d::conv_tile_target() = saved_tile;
+  k::conv_tile_target() = saved_tile;
 }
 
 }  // namespace
@@ -313,10 +314,10 @@ TEST_CASE("conv2d fast paths: the im2col-panel forward against the definition (t
     const TD gyd = float_exact(out_shape(c.x, c.w, c.o), seed++);
     const ConvRefs ref = conv_refs(xd, wd, bd, gyd, c.o);
     const TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
-    const d::ConvSpec s = d::conv_spec(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, d::ConvPath::Auto);
-    REQUIRE(d::panel_im2col_ok(s.g) == c.masked);
+    const k::ConvSpec s = d::conv_spec(x, w, b, c.o.stride, c.o.padding, c.o.dilation, c.o.groups, d::ConvPath::Auto);
+    REQUIRE(k::panel_im2col_ok(s.g) == c.masked);
     TF y = TF::empty({s.N, s.Cout, s.g.Ho, s.g.Wo});
-    d::conv_forward_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+    k::conv_forward_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
     check_fp32("y", y.to_vector(), ref.y);
   }
 }

@@ -1,4 +1,4 @@
-// conv2d's fp32 Winograd paths (ops/conv2d_winograd.hpp; AVX-512 builds), F(2×2, 3×3) and F(4, 5) for 5×1 and 1×5: the
+// conv2d's fp32 Winograd paths (kernels/winograd.hpp; AVX-512 builds), F(2×2, 3×3) and F(4, 5) for 5×1 and 1×5: the
 // F(4, 5) matrices exact in double; the kernels against the definition in double over tile grids with ragged
 // edges (odd output sizes, rows of fewer than one group, masked borders, paddings 0 to 2 and rectangular, one
 // output row or column), channel counts off the 8-row panels, batches; that the op runs them, forward and input
@@ -23,9 +23,10 @@ using TF = gatedrccb::Tensor<float>;
 #if GATEDRCCB_CONV_AVX512
 
 namespace d = gatedrccb::detail;
+namespace k = gatedrccb::kernels;
 
 TEST_CASE("conv2d Winograd: the F(4, 5) matrices compute the 5-tap correlation exactly (in double)") {
-  using S = d::WinogradF4K5x1;
+  using S = k::WinogradF4K5x1;
   const TD dv = gradcheck::uniform({8}, 3), gv = gradcheck::uniform({5}, 4);
   const auto dd = dv.to_vector(), gg = gv.to_vector();
   double m[8];
@@ -79,10 +80,10 @@ TEST_CASE("conv2d Winograd: the kernels agree with the definition on ragged tile
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     const TD ref = naive_conv(xd, wd, bd, Opt{1, c.padding, 1, 1});
     TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
-    const d::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_kernel_applies(s));
+    const k::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::winograd_kernel_applies(s));
     TF y = TF::empty(ref.shape());
-    d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+    k::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
     // fp32 against double; each output sums C products per ξ (plus the transforms' few terms). F(4, 5)'s
     // transforms (coefficients up to 21/4 and 8) cost it about 4× the direct kernel's rounding error.
     const double grow = std::max(1.0, std::sqrt(double(c.w[1]) / 32.0)) * (c.w[2] * c.w[3] == 5 ? 4.0 : 1.0);
@@ -113,15 +114,15 @@ TEST_CASE("conv2d Winograd: the op runs it where the dispatch says so, forward a
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TF x = to_float(xd).requires_grad_(), w = to_float(wd), b = to_float(bd);
-    const d::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_forward_ok(s) == oc.expect);
+    const k::ConvSpec s = d::conv_spec(x, w, b, 1, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::winograd_forward_ok(s) == oc.expect);
     TF y = gatedrccb::conv2d(x, w, b, 1, c.padding);
     // Which kernel ran: bitwise the Winograd kernel, or bitwise the implicit GEMM.
     TF yk = TF::empty(y.shape());
     if (oc.expect)
-      d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
+      k::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
     else
-      d::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
+      k::conv_forward_implicit_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, yk.data());
     CHECK(y.to_vector() == yk.to_vector());
     const double grow = c.w[2] * c.w[3] == 5 ? 4.0 : 1.0;
     check_close(y.to_vector(), naive_conv(xd, wd, bd, Opt{1, c.padding, 1, 1}).to_vector(), 1e-5 * grow);
@@ -138,11 +139,11 @@ TEST_CASE("conv2d Winograd: the op runs it where the dispatch says so, forward a
 TEST_CASE("conv2d Winograd: the knob switches to the direct kernel, which agrees to rounding") {
   TF x = to_float(gradcheck::uniform({1, 32, 12, 64}, 31)), w = to_float(gradcheck::uniform({32, 32, 3, 3}, 32));
   TF b = to_float(gradcheck::uniform({32}, 33));
-  REQUIRE(d::winograd_forward_ok(d::conv_spec(x, w, b, 1, 1, 1, 1, d::ConvPath::Auto)));
+  REQUIRE(k::winograd_forward_ok(d::conv_spec(x, w, b, 1, 1, 1, 1, d::ConvPath::Auto)));
   const TF yw = gatedrccb::conv2d(x, w, b, 1, 1);
-  d::conv_winograd_enabled() = false;
+  k::conv_winograd_enabled() = false;
   const TF yd = gatedrccb::conv2d(x, w, b, 1, 1);
-  d::conv_winograd_enabled() = true;
+  k::conv_winograd_enabled() = true;
   const auto a = yw.to_vector(), e = yd.to_vector();
   bool differ = false;
   for (size_t i = 0; i < a.size(); ++i) {
@@ -160,9 +161,9 @@ TEST_CASE("conv2d Winograd: bitwise identical for 1 and 2 threads over several b
     const Int2 pad((k.h - 1) / 2, (k.w - 1) / 2);
     TF x0 = to_float(gradcheck::uniform(xs, 41)), w0 = to_float(gradcheck::uniform(ws, 42));
     TF b0 = to_float(gradcheck::uniform({48}, 43));
-    const d::ConvSpec s = d::conv_spec(x0, w0, b0, 1, pad, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_forward_ok(s));
-    REQUIRE(d::winograd_grid(s.g).blocks >= 2);
+    const k::ConvSpec s = d::conv_spec(x0, w0, b0, 1, pad, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::winograd_forward_ok(s));
+    REQUIRE(k::winograd_grid(s.g).blocks >= 2);
     std::vector<float> res[2][2];
     const int before = gatedrccb::get_num_threads();
     for (int t = 0; t < 2; ++t) {
@@ -198,10 +199,10 @@ TEST_CASE("conv2d Winograd: the weight gradient agrees with the definition, and 
     const TD gyd = gradcheck::uniform(naive_conv(xd, wd, TD(), o).shape(), seed++);
     const auto ref = naive_weight_grad(xd, gyd, c.w, o);
     TF x = to_float(xd), w = to_float(wd), gy = to_float(gyd);
-    const d::ConvSpec s = d::conv_spec(x, w, TF(), 1, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::WinogradF2x2K3x3::applies(s.g));
+    const k::ConvSpec s = d::conv_spec(x, w, TF(), 1, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::WinogradF2x2K3x3::applies(s.g));
     TF gw = TF::empty(w.shape());
-    d::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gw.data());
+    k::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gw.data());
     // Each weight sums N·Ho·Wo products: the tolerance grows with the square root of that.
     const double grow = std::max(1.0, std::sqrt(double(gyd.numel() / c.w[0]) / 256.0));
     check_close(gw.to_vector(), ref, 1e-5 * grow);
@@ -212,17 +213,17 @@ TEST_CASE("conv2d Winograd: the weight gradient agrees with the definition, and 
     const gatedrccb::Shape xs{2, ch, 14, 64}, ws{ch + 8, ch, 3, 3};
     TD xd = gradcheck::uniform(xs, seed++), wd = gradcheck::uniform(ws, seed++);
     TF x = to_float(xd), w = to_float(wd).requires_grad_();
-    const d::ConvSpec s = d::conv_spec(x, w, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_weight_ok(s) == (ch == 96));
+    const k::ConvSpec s = d::conv_spec(x, w, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::winograd_weight_ok(s) == (ch == 96));
     TF y = gatedrccb::conv2d(x, w, TF(), 1, 1);
     const TD gyd = gradcheck::uniform(y.shape(), seed++);
     y.backward(to_float(gyd));
     TF gk = TF::empty(w.shape());
     TF gy = to_float(gyd);
     if (ch == 96)
-      d::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gk.data());
+      k::conv_backward_weight_winograd_avx512(s, gy.data(), x.data(), gk.data());
     else
-      d::conv_backward_weight_outer_avx512(s, gy.data(), x.data(), gk.data());
+      k::conv_backward_weight_outer_avx512(s, gy.data(), x.data(), gk.data());
     CHECK(w.grad().to_vector() == gk.to_vector());
     const double grow = std::sqrt(double(gyd.numel() / ws[0]) / 256.0);
     check_close(w.grad().to_vector(), naive_weight_grad(xd, gyd, ws, Opt{1, 1, 1, 1}), 1e-5 * grow);
@@ -232,8 +233,8 @@ TEST_CASE("conv2d Winograd: the weight gradient agrees with the definition, and 
 TEST_CASE("conv2d Winograd: the weight gradient is bitwise identical for 1 and 2 threads, two images") {
   const gatedrccb::Shape xs{2, 100, 30, 64}, ws{112, 100, 3, 3};
   TF x = to_float(gradcheck::uniform(xs, 51)), w0 = to_float(gradcheck::uniform(ws, 52));
-  const d::ConvSpec s = d::conv_spec(x, w0, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
-  REQUIRE(d::winograd_weight_ok(s));
+  const k::ConvSpec s = d::conv_spec(x, w0, TF(), 1, 1, 1, 1, d::ConvPath::Auto);
+  REQUIRE(k::winograd_weight_ok(s));
   const TF gy = to_float(gradcheck::uniform({2, 112, 30, 64}, 53));
   std::vector<float> res[2];
   const int before = gatedrccb::get_num_threads();

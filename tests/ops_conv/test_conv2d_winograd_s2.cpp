@@ -1,4 +1,4 @@
-// conv2d's 3×3 stride-2 Winograd paths (ops/conv2d_winograd_s2.hpp; AVX-512 builds): the forward and the input
+// conv2d's 3×3 stride-2 Winograd paths (kernels/winograd_s2.hpp; AVX-512 builds): the forward and the input
 // gradient kernels against the definitions in double over ragged tile grids (odd sizes, rows of fewer than one
 // group, every padding parity both ways, one output row or column, channel counts off the 8-row panels, batches,
 // several blocks); that the op runs them where the dispatch says so (bitwise the kernel) and the direct paths
@@ -24,6 +24,7 @@ using TF = gatedrccb::Tensor<float>;
 namespace {
 
 namespace d = gatedrccb::detail;
+namespace k = gatedrccb::kernels;
 
 // fp32 against double: every output sums C·9 products (its transforms only add); the tolerance grows with √C.
 double grow(int64_t c) { return std::max(1.0, std::sqrt(double(c) / 32.0)); }
@@ -54,11 +55,11 @@ TEST_CASE("conv2d Winograd stride 2: the forward kernel agrees with the definiti
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     const TD ref = naive_conv(xd, wd, bd, Opt{2, c.padding, 1, 1});
     TF x = to_float(xd), w = to_float(wd), b = to_float(bd);
-    const d::ConvSpec s = d::conv_spec(x, w, b, 2, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::WinogradS2K3x3::applies(s.g));
-    REQUIRE(d::winograd_kernel_applies(s));
+    const k::ConvSpec s = d::conv_spec(x, w, b, 2, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::WinogradS2K3x3::applies(s.g));
+    REQUIRE(k::winograd_kernel_applies(s));
     TF y = TF::empty(ref.shape());
-    d::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
+    k::conv_forward_winograd_avx512(s, x.data(), w.data(), b.defined() ? b.data() : nullptr, y.data());
     check_close(y.to_vector(), ref.to_vector(), 1e-5 * grow(c.w[1]));
   }
 }
@@ -85,9 +86,9 @@ TEST_CASE("conv2d Winograd stride 2: the input-gradient kernel agrees with the d
     TD xd = gradcheck::uniform(c.x, seed++), wd = gradcheck::uniform(c.w, seed++);
     const TD gyd = gradcheck::uniform(naive_conv(xd, wd, TD(), o).shape(), seed++);
     TF x = to_float(xd), w = to_float(wd), gy = to_float(gyd);
-    const d::ConvSpec s = d::conv_spec(x, w, TF(), 2, c.padding, 1, 1, d::ConvPath::Auto);
+    const k::ConvSpec s = d::conv_spec(x, w, TF(), 2, c.padding, 1, 1, d::ConvPath::Auto);
     TF gx = TF::empty(x.shape());
-    d::conv_backward_input_winograd_avx512(s, gy.data(), w.data(), gx.data());
+    k::conv_backward_input_winograd_avx512(s, gy.data(), w.data(), gx.data());
     check_close(gx.to_vector(), naive_input_grad(gyd, wd, c.x, o), 1e-5 * grow(c.w[0]));
   }
 }
@@ -119,30 +120,30 @@ TEST_CASE("conv2d Winograd stride 2: the op runs it where the dispatch says so, 
     TD bd = c.bias ? gradcheck::uniform({c.w[0]}, seed++) : TD();
     TF w = to_float(wd), b = to_float(bd);
     const float* bp = b.defined() ? b.data() : nullptr;
-    const d::ConvSpec s = d::conv_spec(to_float(xd), w, b, 2, c.padding, 1, 1, d::ConvPath::Auto);
-    REQUIRE(d::winograd_forward_ok(s) == oc.fwd);
-    REQUIRE(d::winograd_backward_input_ok(s) == oc.bin);
+    const k::ConvSpec s = d::conv_spec(to_float(xd), w, b, 2, c.padding, 1, 1, d::ConvPath::Auto);
+    REQUIRE(k::winograd_forward_ok(s) == oc.fwd);
+    REQUIRE(k::winograd_backward_input_ok(s) == oc.bin);
     const TD gyd = gradcheck::uniform(naive_conv(xd, wd, bd, Opt{2, c.padding, 1, 1}).shape(), seed++);
     const TF gy = to_float(gyd);
     for (const bool on : {true, false}) {
       CAPTURE(on);
-      d::conv_winograd_enabled() = on;
+      k::conv_winograd_enabled() = on;
       TF x = to_float(xd).requires_grad_();
       TF y = gatedrccb::conv2d(x, w, b, 2, c.padding);
       y.backward(gy);
-      d::conv_winograd_enabled() = true;
+      k::conv_winograd_enabled() = true;
       // Which kernels ran: bitwise the Winograd kernels, or bitwise the implicit GEMM and the strided gradient.
       TF yk = TF::empty(y.shape()), gk = TF::empty(x.shape());
       if (on && oc.fwd)
-        d::conv_forward_winograd_avx512(s, x.data(), w.data(), bp, yk.data());
+        k::conv_forward_winograd_avx512(s, x.data(), w.data(), bp, yk.data());
       else
-        d::conv_forward_implicit_avx512(s, x.data(), w.data(), bp, yk.data());
+        k::conv_forward_implicit_avx512(s, x.data(), w.data(), bp, yk.data());
       if (on && oc.bin)
-        d::conv_backward_input_winograd_avx512(s, gy.data(), w.data(), gk.data());
+        k::conv_backward_input_winograd_avx512(s, gy.data(), w.data(), gk.data());
       else if (s.Cg >= 32)
-        REQUIRE(d::conv_backward_input_phased_avx512(s, gy.data(), w.data(), gk.data()));
+        REQUIRE(k::conv_backward_input_phased_avx512(s, gy.data(), w.data(), gk.data()));
       else  // (fewer than 32 input channels: W_gᵀ · gY and col2im)
-        d::conv_backward_input_avx512(s, gy.data(), w.data(), gk.data());
+        k::conv_backward_input_avx512(s, gy.data(), w.data(), gk.data());
       CHECK(y.to_vector() == yk.to_vector());
       CHECK(x.grad().to_vector() == gk.to_vector());
       check_close(y.to_vector(), naive_conv(xd, wd, bd, Opt{2, c.padding, 1, 1}).to_vector(), 1e-5 * grow(c.w[1]));
@@ -155,10 +156,10 @@ TEST_CASE("conv2d Winograd stride 2: bitwise identical for 1 and 2 threads over 
   const gatedrccb::Shape xs{2, 32, 80, 128}, ws{48, 32, 3, 3};
   TF x0 = to_float(gradcheck::uniform(xs, 81)), w = to_float(gradcheck::uniform(ws, 82));
   TF b = to_float(gradcheck::uniform({48}, 83));
-  const d::ConvSpec s = d::conv_spec(x0, w, b, 2, 1, 1, 1, d::ConvPath::Auto);
-  REQUIRE(d::winograd_forward_ok(s));
-  REQUIRE(d::winograd_backward_input_ok(s));
-  REQUIRE(d::winograd_grid(s.g).blocks >= 2);
+  const k::ConvSpec s = d::conv_spec(x0, w, b, 2, 1, 1, 1, d::ConvPath::Auto);
+  REQUIRE(k::winograd_forward_ok(s));
+  REQUIRE(k::winograd_backward_input_ok(s));
+  REQUIRE(k::winograd_grid(s.g).blocks >= 2);
   const TF gy = to_float(gradcheck::uniform({2, 48, 40, 64}, 84));
   std::vector<float> res[2][2];
   const int before = gatedrccb::get_num_threads();

@@ -1,6 +1,6 @@
 #pragma once
-// Part of conv2d_winograd.hpp (included there after the stride-1 schemes, whose helpers it uses; not a header of
-// its own): 3×3 stride-2 convolutions and their input gradients by minimal filtering on the polyphase split.
+// fp32 3×3 stride-2 convolutions and their input gradients by minimal filtering on the polyphase split, on the
+// stride-1 schemes' helpers (winograd_schemes.hpp); the driver is winograd.hpp's.
 //
 // Forward. Along one axis y_o = w0 x_{2o} + w1 x_{2o+1} + w2 x_{2o+2} (x from the padded origin) splits into the
 // even samples, a 2-tap correlation with (w0, w2), and the odd ones, a 1-tap one with w1. Two outputs o = 2t, 2t+1
@@ -22,10 +22,16 @@
 // where φ = p mod 2 is the parity of the tile's first padded position (tiles start at gX index 0, padded index p +
 // 4t). Again 25 multiplies per 4×4 gX tile and pair of channels where the direct (phase-split) gradient has 36.
 // Its driver is the forward's, on gY with C_out input channels and the transposed (C × C_out) kernel.
+// Empty without AVX-512.
 #include <cstdint>
 
+#include "conv_spec.hpp"
+#include "winograd_schemes.hpp"
+
+#if GATEDRCCB_KERNELS_AVX512
 namespace gatedrccb {
-namespace detail {
+namespace kernels {
+GATEDRCCB_KERNELS_ISA_BEGIN
 
 // U = G g Gᵀ (5×5 = 25 per kernel) of 8 kernels at once (lanes), G a 5×3 matrix of 0s and 1s: zeros skipped, so
 // each U entry sums its 1-4 taps in double.
@@ -190,5 +196,7 @@ struct WinogradS2K3x3T {
   }
 };
 
-}  // namespace detail
+GATEDRCCB_KERNELS_ISA_END
+}  // namespace kernels
 }  // namespace gatedrccb
+#endif

@@ -1,7 +1,7 @@
 #pragma once
-// Part of conv2d.hpp (included there after the outer-product weight gradient, whose kernel it runs; not a header
-// of its own): the fp32 weight gradient of 3×3 stride-1 convolutions by F(2×2, 3×3) — the transpose of the
-// forward's algorithm (conv2d_winograd.hpp). The forward is, per tile and pair (k, c), Y = Aᵀ (U ⊙ V) A with
+// The fp32 weight gradient of 3×3 stride-1 convolutions by F(2×2, 3×3), on the outer-product kernel of
+// conv_weight_avx512.hpp — the transpose of the
+// forward's algorithm (winograd.hpp). The forward is, per tile and pair (k, c), Y = Aᵀ (U ⊙ V) A with
 // U = G g Gᵀ and V = Bᵀ d B; so with Q = A gY Aᵀ (the 2×2 output gradient of the tile, 4×4 after the transform)
 //   gW_kc = Gᵀ [ Σ_n Σ_tiles Q_k ⊙ V_c ] G,
 // 16 GEMMs P_ξ (C × C_out) = Σ_tiles V_ξ[c][t] · Q_ξ[t][k] reducing over the tiles: 16 multiplies per (tile, c, k)
@@ -14,9 +14,19 @@
 // block's sum to them (the first block stores): results depend on the sizes only, bitwise identical for any
 // thread count.
 // The final Gᵀ P G runs in double. Tiles summed per item in order, like the direct kernel's positions.
+// Empty without AVX-512.
+#include <algorithm>
+#include <cstdint>
 
+#include "../core/parallel.hpp"
+#include "conv_spec.hpp"
+#include "conv_weight_avx512.hpp"
+#include "winograd.hpp"
+
+#if GATEDRCCB_KERNELS_AVX512
 namespace gatedrccb {
-namespace detail {
+namespace kernels {
+GATEDRCCB_KERNELS_ISA_BEGIN
 
 // Where the forward's scheme applies (winograd_scheme_ok) and with >= 96 channels each way: the transformed
 // operands are 4× gY's and x's size and go through L3 (block by block), which at 64 channels costs what the FMAs
@@ -132,5 +142,7 @@ inline void conv_backward_weight_winograd_avx512(const ConvSpec& s, const float*
   });
 }
 
-}  // namespace detail
+GATEDRCCB_KERNELS_ISA_END
+}  // namespace kernels
 }  // namespace gatedrccb
+#endif
