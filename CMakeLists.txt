@@ -80,6 +80,29 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
   endif()
   # Tests and tools always run optimised, whatever the build type says (the suite must run in minutes).
   target_compile_options(gatedrccb_dev_flags INTERFACE $<$<NOT:$<CONFIG:Release,RelWithDebInfo>>:-O2>)
+
+  # The compiled component: the heaviest op templates instantiated once (src/, include/gatedrccb/core/instances.hpp)
+  # instead of in every test, tool and benchmark TU. OFF builds everything header-only, as a user's program is.
+  option(GATEDRCCB_COMPILED "Tests, tools and benchmarks link the op instances compiled once (gatedrccb::kernels)" ON)
+  file(GLOB gatedrccb_instance_srcs CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/src/*.cpp")
+  # gatedrccb_add_kernels(<target> [definitions...]): a static library of the instances, compiled with the flags
+  # (and definitions) of the targets that link it; a target linking it gets GATEDRCCB_COMPILED_INSTANCES. The
+  # definitions must match theirs: the instances share inline code with every TU of the program.
+  function(gatedrccb_add_kernels name)
+    if(GATEDRCCB_COMPILED)
+      add_library(${name} STATIC ${gatedrccb_instance_srcs})
+      target_link_libraries(${name} PUBLIC gatedrccb gatedrccb_dev_flags)
+      target_compile_definitions(${name} PUBLIC GATEDRCCB_COMPILED_INSTANCES ${ARGN})
+    else()
+      add_library(${name} INTERFACE)
+      target_link_libraries(${name} INTERFACE gatedrccb gatedrccb_dev_flags)
+      target_compile_definitions(${name} INTERFACE ${ARGN})
+    endif()
+  endfunction()
+  if(GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
+    gatedrccb_add_kernels(gatedrccb_kernels)
+    add_library(gatedrccb::kernels ALIAS gatedrccb_kernels)
+  endif()
 endif()
 
 if(GATEDRCCB_BUILD_TESTS)

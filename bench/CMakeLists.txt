@@ -3,7 +3,7 @@ file(GLOB gatedrccb_bench_srcs CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/be
 foreach(src IN LISTS gatedrccb_bench_srcs)
   get_filename_component(name "${src}" NAME_WE)
   add_executable(${name} "${src}")
-  target_link_libraries(${name} PRIVATE gatedrccb gatedrccb_dev_flags)
+  target_link_libraries(${name} PRIVATE gatedrccb_kernels gatedrccb_dev_flags)
   if(TARGET gatedrccb_io)
     target_link_libraries(${name} PRIVATE gatedrccb_io)
   endif()

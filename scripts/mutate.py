@@ -29,7 +29,8 @@ CONFIGS = {
     "native": [],
     "portable": ["-DGATEDRCCB_NATIVE=OFF"],
     # the fp32 AVX-512 kernels emulated by SIMDe, for a CPU without AVX-512 (CMakeLists.txt, GATEDRCCB_EMULATE_AVX512)
-    "avx512-emulated": ["-DGATEDRCCB_EMULATE_AVX512=ON"],
+    # (header-only: an emulated compiled component would rebuild every op's instances, emulated, per mutation)
+    "avx512-emulated": ["-DGATEDRCCB_EMULATE_AVX512=ON", "-DGATEDRCCB_COMPILED=OFF"],
 }
 
 

@@ -6,10 +6,14 @@ set(GATEDRCCB_TEST_FILTER "" CACHE STRING "Regex: build only the test groups (fo
 # template-heavy test files (51 s -> 25 s of CPU for tests/nn/test_layers.cpp), which dominates CI on 2 cores.
 set(GATEDRCCB_TEST_OPT "-O1" CACHE STRING "Optimisation flag of the test executables")
 
+# Tests fill every freshly allocated tensor with NaN, so an op that leaves an element unwritten fails its test. The
+# compiled op instances the suites link are built with the same definition (and optimisation) as the tests.
+gatedrccb_add_kernels(gatedrccb_test_kernels GATEDRCCB_POISON_EMPTY)
+if(GATEDRCCB_COMPILED)
+  target_compile_options(gatedrccb_test_kernels PRIVATE ${GATEDRCCB_TEST_OPT})
+endif()
 add_library(gatedrccb_test_main OBJECT common/doctest_main.cpp)
-target_link_libraries(gatedrccb_test_main PUBLIC doctest::doctest gatedrccb gatedrccb_dev_flags)
-# Tests fill every freshly allocated tensor with NaN, so an op that leaves an element unwritten fails its test.
-target_compile_definitions(gatedrccb_test_main PUBLIC GATEDRCCB_POISON_EMPTY)
+target_link_libraries(gatedrccb_test_main PUBLIC doctest::doctest gatedrccb_test_kernels)
 target_compile_options(gatedrccb_test_main PUBLIC ${GATEDRCCB_TEST_OPT})
 
 file(GLOB gatedrccb_test_groups LIST_DIRECTORIES true CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*")

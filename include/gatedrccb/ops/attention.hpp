@@ -16,6 +16,7 @@
 #include <memory>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "gemm.hpp"
 #include "kernels.hpp"
 
@@ -293,3 +294,11 @@ Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_ATTENTION_INSTANCES(X, T) \
+  X Tensor<T> scaled_dot_product_attention<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);           \
+  X Tensor<T> linear_attention<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_ATTENTION_INSTANCES)
+}  // namespace gatedrccb

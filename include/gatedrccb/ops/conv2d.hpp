@@ -34,6 +34,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/tensor.hpp"
 #include "../kernels/conv_avx512.hpp"
 #include "../kernels/conv_depthwise.hpp"
@@ -145,4 +146,15 @@ Tensor<T> conv2d(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T
   return detail::conv2d_impl(input, weight, bias, stride, padding, dilation, groups, detail::ConvPath::Auto);
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_CONV2D_INSTANCES(X, T)                                                                          \
+  X Tensor<T> detail::conv2d_impl<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, Int2, Int2, Int2,    \
+                                     int64_t, detail::ConvPath);                                               \
+  X std::vector<Tensor<T>> detail::conv2d_backward<T>(const kernels::ConvSpec&, const Tensor<T>&, const Tensor<T>&, \
+                                                      bool, const Tensor<T>&, const std::vector<bool>&);         \
+  X Tensor<T> conv2d<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, Int2, Int2, Int2, int64_t);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_CONV2D_INSTANCES)
 }  // namespace gatedrccb

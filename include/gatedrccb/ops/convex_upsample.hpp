@@ -19,6 +19,7 @@
 #include <cstring>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/scratch.hpp"
 #include "correlation_kernels.hpp"
 #include "kernels.hpp"
@@ -290,4 +291,11 @@ Tensor<T> convex_upsample(const Tensor<T>& flow, const Tensor<T>& mask, int64_t 
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_CONVEX_UPSAMPLE_INSTANCES(X, T) \
+  X Tensor<T> convex_upsample<T>(const Tensor<T>&, const Tensor<T>&, int64_t);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_CONVEX_UPSAMPLE_INSTANCES)
 }  // namespace gatedrccb

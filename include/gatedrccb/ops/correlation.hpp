@@ -39,6 +39,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/scratch.hpp"
 #include "correlation_kernels.hpp"
 #include "grid_sample.hpp"
@@ -781,4 +782,12 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_CORRELATION_INSTANCES(X, T) \
+  X Tensor<T> group_correlation<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&,       \
+                                    CorrelationWindow, int64_t, CorrelationMode);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_CORRELATION_INSTANCES)
 }  // namespace gatedrccb

@@ -29,6 +29,7 @@
 #endif
 #include <Eigen/Core>
 
+#include "../core/instances.hpp"
 #include "../core/parallel.hpp"
 #include "gemm_avx512.hpp"
 
@@ -178,3 +179,15 @@ void gemm_serial(bool trans_a, bool trans_b, int64_t m, int64_t n, int64_t k, T 
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_GEMM_INSTANCES(X, T) \
+  X void detail::gemm_tile<T>(bool, bool, int64_t, int64_t, int64_t, int64_t, int64_t, T, const T*, int64_t,      \
+                              const T*, int64_t, T, T*, int64_t);                                              \
+  X void detail::gemm<T>(bool, bool, int64_t, int64_t, int64_t, T, const T*, int64_t, const T*, int64_t, T, T*,   \
+                         int64_t);                                                                              \
+  X void detail::gemm_serial<T>(bool, bool, int64_t, int64_t, int64_t, T, const T*, int64_t, const T*, int64_t, T, \
+                                T*, int64_t);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_GEMM_INSTANCES)
+}  // namespace gatedrccb

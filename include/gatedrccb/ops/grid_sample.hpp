@@ -14,6 +14,7 @@
 #include <cmath>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "kernels.hpp"
 
 namespace gatedrccb {
@@ -237,4 +238,11 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_GRID_SAMPLE_INSTANCES(X, T) \
+  X Tensor<T> grid_sample<T>(const Tensor<T>&, const Tensor<T>&, SampleMode, PaddingMode, bool);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_GRID_SAMPLE_INSTANCES)
 }  // namespace gatedrccb

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/tensor.hpp"
 
 namespace gatedrccb {
@@ -151,4 +152,11 @@ Tensor<T> interpolate(const Tensor<T>& input, Int2 size, InterpMode mode, bool a
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_INTERPOLATE_INSTANCES(X, T) \
+  X Tensor<T> interpolate<T>(const Tensor<T>&, Int2, InterpMode, bool);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_INTERPOLATE_INSTANCES)
 }  // namespace gatedrccb

@@ -12,6 +12,7 @@
 // linear(x, weight, bias): x ...×in, weight out×in, bias out (optional) -> ...×out  (y = x Wᵀ + b).
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "gemm.hpp"
 #include "kernels.hpp"
 
@@ -268,4 +269,12 @@ Tensor<T> linear(const Tensor<T>& x, const Tensor<T>& weight, const Tensor<T>& b
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_MATMUL_INSTANCES(X, T) \
+  X Tensor<T> matmul<T>(const Tensor<T>&, const Tensor<T>&);                                                   \
+  X Tensor<T> linear<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_MATMUL_INSTANCES)
 }  // namespace gatedrccb

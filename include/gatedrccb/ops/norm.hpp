@@ -17,6 +17,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/scratch.hpp"
 #include "kernels.hpp"
 
@@ -627,4 +628,15 @@ Tensor<T> group_norm(const Tensor<T>& input, int64_t num_groups, const Tensor<T>
                              double(eps));
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_NORM_INSTANCES(X, T) \
+  X Tensor<T> batch_norm<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&,              \
+                             const Tensor<T>&, bool, T, T);                                                     \
+  X Tensor<T> instance_norm<T>(const Tensor<T>&, T);                                                           \
+  X Tensor<T> layer_norm<T>(const Tensor<T>&, Shape, const Tensor<T>&, const Tensor<T>&, T);                  \
+  X Tensor<T> group_norm<T>(const Tensor<T>&, int64_t, const Tensor<T>&, const Tensor<T>&, T);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_NORM_INSTANCES)
 }  // namespace gatedrccb

@@ -13,6 +13,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/tensor.hpp"
 
 #if defined(__AVX512F__)
@@ -502,4 +503,15 @@ Tensor<T> adaptive_avg_pool2d(const Tensor<T>& input, Int2 output_size) {
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_POOL_INSTANCES(X, T) \
+  X Tensor<T> avg_pool2d<T>(const Tensor<T>&, Int2, Int2, Int2, bool, bool);                                   \
+  X Tensor<T> avg_pool2d<T>(const Tensor<T>&, Int2);                                                           \
+  X Tensor<T> max_pool2d<T>(const Tensor<T>&, Int2, Int2, Int2, Int2, bool);                                   \
+  X Tensor<T> max_pool2d<T>(const Tensor<T>&, Int2);                                                           \
+  X Tensor<T> adaptive_avg_pool2d<T>(const Tensor<T>&, Int2);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_POOL_INSTANCES)
 }  // namespace gatedrccb

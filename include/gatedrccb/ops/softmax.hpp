@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "kernels.hpp"
 
 namespace gatedrccb {
@@ -146,4 +147,12 @@ Tensor<T> log_softmax(const Tensor<T>& x, int64_t dim) {
   return detail::softmax_impl(x, dim, true);
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_SOFTMAX_INSTANCES(X, T) \
+  X Tensor<T> softmax<T>(const Tensor<T>&, int64_t);                                                           \
+  X Tensor<T> log_softmax<T>(const Tensor<T>&, int64_t);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_SOFTMAX_INSTANCES)
 }  // namespace gatedrccb

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <vector>
 
+#include "../core/instances.hpp"
 #include "../core/tensor.hpp"
 
 namespace gatedrccb {
@@ -157,4 +158,11 @@ Tensor<T> unfold(const Tensor<T>& input, Int2 kernel_size, Int2 dilation = 1, In
   return out;
 }
 
+}  // namespace gatedrccb
+
+// The specialisations the compiled component instantiates once (core/instances.hpp).
+#define GATEDRCCB_UNFOLD_INSTANCES(X, T) \
+  X Tensor<T> unfold<T>(const Tensor<T>&, Int2, Int2, Int2, Int2);
+namespace gatedrccb {
+GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_UNFOLD_INSTANCES)
 }  // namespace gatedrccb
