@@ -161,8 +161,8 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
         out, "grid_sample", {input, grid},
         [xs, gr, coords, N, C, H, W, Ho, Wo, P, mode, gs](const Tensor<T>& g, const std::vector<bool>& need) {
           // The pixel coordinates and their derivatives, N×P each (shared by every channel), found again from the
-          // saved grid (as the input is saved: like every op here, no guard against changing them in place before
-          // backward), so that the forward allocates nothing but its output. Tensors, not vectors: their blocks come
+          // saved grid (both are checked against in-place writes before backward by save_versions below), so that
+          // the forward allocates nothing but its output. Tensors, not vectors: their blocks come
           // from the storage cache, without zero-filling fresh pages every call.
           Tensor<T> cpx = Tensor<T>::empty({N * P}), cpy = Tensor<T>::empty({N * P}),
                     cdx = Tensor<T>::empty({N * P}), cdy = Tensor<T>::empty({N * P});
@@ -234,6 +234,7 @@ Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode 
           (void)Wo;
           return std::vector<Tensor<T>>{gin, ggrid};
         });
+    autograd::save_versions(out, {xs, gr});
   }
   return out;
 }
