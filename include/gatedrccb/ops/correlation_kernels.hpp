@@ -40,7 +40,7 @@ namespace detail {
 
 // Before a loop over a compile-time number of vectors: unrolled at -O2 too. GCC 12 unrolls such loops only at -O3,
 // and a loop left rolled keeps the register-held vectors (NV of them) in memory: compiled by hand at -O2, the
-// correlation forward took 1.6x the CPU time of -O3 (bench/correlation.md, "Build flags").
+// correlation forward took 1.6x the CPU time of -O3 (bench/README.md, "Build flags").
 #if defined(__clang__)
 #define GATEDRCCB_UNROLL _Pragma("unroll")
 #elif defined(__GNUC__)
