@@ -130,6 +130,32 @@ inline double max_abs_diff(const TensorD& a, const TensorD& b) {
   return m;
 }
 
+// max |a - b| / max |b| over all elements: relative to the largest reference value, with no floor (a tensor of small
+// values is held to the same relative standard as one of large values). NaN gives NaN (fails every `<` check); a
+// reference of all zeros is a test bug (REQUIRE).
+template <class A>
+double rel_err(const Tensor<A>& a, const TensorD& b) {
+  auto va = a.to_vector();
+  auto vb = b.to_vector();
+  REQUIRE(va.size() == vb.size());
+  double m = 0, e = 0;
+  for (size_t i = 0; i < vb.size(); ++i) {
+    m = std::max(m, std::abs(vb[i]));
+    const double d = std::abs(double(va[i]) - vb[i]);
+    if (!(d <= e)) e = d;
+  }
+  REQUIRE(m > 0);
+  return e / m;
+}
+
+// x converted element by element to T (float inputs from a double case, or back); undefined stays undefined.
+template <class T, class U>
+Tensor<T> cast(const Tensor<U>& x) {
+  if (!x.defined()) return Tensor<T>();
+  auto v = x.to_vector();
+  return Tensor<T>::from_vector(x.shape(), std::vector<T>(v.begin(), v.end()));
+}
+
 // 0, 1, 2, ... in row-major order: values that make every element of a shape op's result identifiable.
 template <class T>
 Tensor<T> iota(const gatedrccb::Shape& s) {

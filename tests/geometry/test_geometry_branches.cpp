@@ -49,26 +49,8 @@ TD translation(double tx, double ty, double tz) {
   return TD::from_vector({1, 4, 4}, {1, 0, 0, tx, 0, 1, 0, ty, 0, 0, 1, tz, 0, 0, 0, 1});
 }
 
-template <class T, class U>
-Tensor<T> cast(const Tensor<U>& x) {
-  auto v = x.to_vector();
-  return Tensor<T>::from_vector(x.shape(), std::vector<T>(v.begin(), v.end()));
-}
-
-// max |a - b| / max |b| over all elements (NaN propagates).
-template <class A>
-double rel_err(const Tensor<A>& a, const TD& b) {
-  auto va = a.to_vector();
-  auto vb = b.to_vector();
-  REQUIRE(va.size() == vb.size());
-  double m = 0, e = 0;
-  for (size_t i = 0; i < vb.size(); ++i) {
-    m = std::max(m, std::abs(vb[i]));
-    const double d = std::abs(double(va[i]) - vb[i]);
-    if (!(d <= e)) e = d;
-  }
-  return e / m;
-}
+using gradcheck::cast;
+using gradcheck::rel_err;  // max |a - b| / max |b|, no floor
 
 }  // namespace
 

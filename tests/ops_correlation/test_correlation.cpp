@@ -26,12 +26,7 @@ TD integers(const gatedrccb::Shape& s, uint64_t seed, double lo = -4, double hi 
   return t;
 }
 
-template <class T>
-Tensor<T> cast(const TD& x) {
-  if (!x.defined()) return Tensor<T>();
-  auto v = x.to_vector();
-  return Tensor<T>::from_vector(x.shape(), std::vector<T>(v.begin(), v.end()));
-}
+using gradcheck::cast;
 
 struct Cfg {
   CorrelationWindow w;

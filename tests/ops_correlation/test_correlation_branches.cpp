@@ -34,29 +34,8 @@ using TF = Tensor<float>;
 
 namespace {
 
-template <class T, class U>
-Tensor<T> cast(const Tensor<U>& x) {
-  if (!x.defined()) return Tensor<T>();
-  auto v = x.to_vector();
-  return Tensor<T>::from_vector(x.shape(), std::vector<T>(v.begin(), v.end()));
-}
-
-// max |a - b| / max |b|: relative to the largest reference value, with no floor (a tensor of small values is held
-// to the same relative standard as one of large values). NaN gives NaN (fails every `<` check).
-template <class A>
-double rel_err(const Tensor<A>& a, const TD& b) {
-  auto va = a.to_vector();
-  auto vb = b.to_vector();
-  REQUIRE(va.size() == vb.size());
-  double m = 0, e = 0;
-  for (size_t i = 0; i < vb.size(); ++i) {
-    m = std::max(m, std::abs(vb[i]));
-    const double d = std::abs(double(va[i]) - vb[i]);
-    if (!(d <= e)) e = d;
-  }
-  REQUIRE(m > 0);
-  return e / m;
-}
+using gradcheck::cast;
+using gradcheck::rel_err;  // max |a - b| / max |b|, no floor
 // |a - b| <= rtol · |b|
 bool rel_close(double a, double b, double rtol) { return std::abs(a - b) <= rtol * std::abs(b); }
 double dot(const TD& a, const TD& b) { return gradcheck::dot(a, b); }

@@ -50,7 +50,7 @@ namespace detail {
 #endif
 
 // Small register kernels called per tile: inlined at -O2 too (GCC 12 at -O2 kept transpose_tile8 a call per 8×8
-// tile, 9 % of a forward pass's samples).
+// tile: 9 % of the samples of a forward+backward benchmark run).
 #if defined(__GNUC__) || defined(__clang__)
 #define GATEDRCCB_ALWAYS_INLINE inline __attribute__((always_inline))
 #else
@@ -243,9 +243,13 @@ inline void reduce_lanes<float>(const Lanes<float>* v, int64_t n, float* sums) {
 
 // dst[c·lds + r] = src[r·lss + c] for r < rows, c < cols (a rows × cols tile, both at most 16).
 template <class T>
-inline void transpose_tile(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
+inline void transpose_tile_scalar(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
   for (int64_t r = 0; r < rows; ++r)
     for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+}
+template <class T>
+inline void transpose_tile(const T* src, int64_t lss, T* dst, int64_t lds, int64_t rows, int64_t cols) {
+  transpose_tile_scalar(src, lss, dst, lds, rows, cols);
 }
 #if GATEDRCCB_CORR_VEC
 // A full 16×16 float tile in registers: interleave pairs of rows (32-bit, then 64-bit), then gather the 128-bit
@@ -283,8 +287,7 @@ inline void transpose_tile16(const float* src, int64_t lss, float* dst, int64_t 
 template <>
 inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int64_t lds, int64_t rows, int64_t cols) {
   if (rows == 16 && cols == 16) return transpose_tile16(src, lss, dst, lds);
-  for (int64_t r = 0; r < rows; ++r)
-    for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+  transpose_tile_scalar(src, lss, dst, lds, rows, cols);
 }
 #endif
 
@@ -315,8 +318,7 @@ inline void transpose_tile<float>(const float* src, int64_t lss, float* dst, int
       for (int b = 0; b < 16; b += 8) transpose_tile8(src + a * lss + b, lss, dst + b * lds + a, lds);
     return;
   }
-  for (int64_t r = 0; r < rows; ++r)
-    for (int64_t c = 0; c < cols; ++c) dst[c * lds + r] = src[r * lss + c];
+  transpose_tile_scalar(src, lss, dst, lds, rows, cols);
 }
 #endif
 
