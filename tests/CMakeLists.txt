@@ -38,6 +38,8 @@ foreach(dir IN LISTS gatedrccb_test_groups)
     target_link_libraries(test_${group} PRIVATE gatedrccb_io)
   endif()
   target_include_directories(test_${group} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/common")
+  # Fixture files (tests/<group>/fixtures/) are read from the source tree.
+  target_compile_definitions(test_${group} PRIVATE GATEDRCCB_TESTS_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
   add_test(NAME ${group} COMMAND test_${group})
   # Passive waiting: spinning OpenMP threads cost ~10x wall time when other processes share the 2 cores.
   set_tests_properties(${group} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_WAIT_POLICY=passive")

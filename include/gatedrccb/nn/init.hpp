@@ -4,6 +4,8 @@
 //   kaiming_uniform_(w, a): U(-b, b), b = gain·sqrt(3 / fan_in), gain = sqrt(2 / (1 + a²)); with a = sqrt(5)
 //   (PyTorch's default for Conv2d and Linear weights) b = 1 / sqrt(fan_in).
 //   xavier_uniform_(w, gain = 1): U(-b, b), b = gain·sqrt(6 / (fan_in + fan_out)).
+//   kaiming_normal_(w, a, fan_out): N(0, std²), std = gain / sqrt(fan), fan = fan_out or fan_in (CREStereo's encoder
+//   uses fan_out with ReLU's gain sqrt(2)).
 // fan_in = size(1)·receptive field, fan_out = size(0)·receptive field, receptive field = product of dims from 2 on.
 // Each write bumps the tensor's version, so a graph that saved the old values refuses to backward through them.
 #include <cmath>
@@ -66,6 +68,15 @@ Tensor<T>& xavier_uniform_(Tensor<T>& w, double gain = 1, Generator& gen = defau
   const auto f = calculate_fan_in_and_fan_out(w);
   const double bound = gain * std::sqrt(6.0 / double(f.first + f.second));
   return uniform_(w, -bound, bound, gen);
+}
+
+template <class T>
+Tensor<T>& kaiming_normal_(Tensor<T>& w, double a = 0, bool fan_out = false, Generator& gen = default_generator()) {
+  const auto f = calculate_fan_in_and_fan_out(w);
+  const int64_t fan = fan_out ? f.second : f.first;
+  if (fan == 0) return w;
+  const double gain = std::sqrt(2.0 / (1.0 + a * a));
+  return normal_(w, 0.0, gain / std::sqrt(double(fan)), gen);
 }
 
 // PyTorch's default for Conv2d / Linear: kaiming_uniform_(w, a = sqrt(5)) then, if there is a bias,
