@@ -6,4 +6,5 @@
 #include "io/image.hpp"
 #include "io/npy.hpp"
 #include "io/npz.hpp"
+#include "io/pfm.hpp"
 #include "io/safetensors.hpp"
