@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "profiler.hpp"
 #include "tensor.hpp"
 
 namespace gatedrccb {
@@ -354,6 +355,7 @@ void run_backward(const Tensor<T>& root, const Tensor<T>& grad_output) {
       if (g.defined() && n->fn) {
         check_saved_versions(*n);
         need_list();
+        profiler::Scope prof(n->name, "Backward");
         grads = n->fn(g, needs);
       }
     } else {
@@ -368,6 +370,7 @@ void run_backward(const Tensor<T>& root, const Tensor<T>& grad_output) {
       if (any && n->multi_fn) {
         check_saved_versions(*n);
         need_list();
+        profiler::Scope prof(n->name, "Backward");
         grads = n->multi_fn(gs, needs);
       }
     }

@@ -76,7 +76,11 @@ class CREStereo : public nn::Module<T> {
     const int64_t N = left.size(0), hd = config.hidden_channels(), f = CREStereoConfig::upsample_factor;
 
     // Features of both images in one encoder call (instance norm keeps them apart), split back.
-    Tensor<T> feats = fnet->forward(cat({normalize(left), normalize(right)}, 0));
+    Tensor<T> feats;
+    {
+      GATEDRCCB_PROFILE("CREStereo.fnet");
+      feats = fnet->forward(cat({normalize(left), normalize(right)}, 0));
+    }
     Tensor<T> f1 = narrow(feats, 0, 0, N), f2 = narrow(feats, 0, N, N);
     Tensor<T> net = tanh(narrow(f1, 1, 0, hd)), inp = relu(narrow(f1, 1, hd, hd));
 
@@ -97,7 +101,11 @@ class CREStereo : public nn::Module<T> {
       Tensor<T> net8 = avg_pool2d(net, 2), inp8 = avg_pool2d(inp, 2);
       Tensor<T> net16 = avg_pool2d(net, 4), inp16 = avg_pool2d(inp, 4);
       // 1/16: positional encoding, self-attention (once), cross-attention (once: its inputs never change).
-      auto att = attend(f1_16, f2_16);
+      std::pair<Tensor<T>, Tensor<T>> att;
+      {
+        GATEDRCCB_PROFILE("CREStereo.attention");
+        att = attend(f1_16, f2_16);
+      }
 
       Tensor<T> u;  // the convex-upsampled flow of a level's last iteration
       Tensor<T> flow16 = Tensor<T>::zeros({N, 2, f1_16.size(2), f1_16.size(3)});

@@ -110,6 +110,7 @@ class BasicUpdateBlock : public nn::Module<T> {
   std::tuple<Tensor<T>, Tensor<T>, Tensor<T>> forward(const Tensor<T>& net, const Tensor<T>& inp,
                                                       const Tensor<T>& corr, const Tensor<T>& flow,
                                                       bool want_mask = true) {
+    GATEDRCCB_PROFILE("CREStereo.update_block");
     Tensor<T> motion = encoder->forward(flow, corr);
     Tensor<T> h = gru->forward(net, cat({inp, motion}, 1));
     Tensor<T> delta = flow_head->forward(h);

@@ -13,6 +13,7 @@ namespace gatedrccb {
 
 template <class T>
 Tensor<T> relu(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("relu");
   return detail::unary_saving_output(
       x, "relu", [](T v) { return std::isnan(v) ? v : (v > T(0) ? v : T(0)); },
       [](T g, T y) { return y > T(0) ? g : T(0); });
@@ -28,6 +29,7 @@ Tensor<T> leaky_relu(const Tensor<T>& x, type_identity_t<T> slope = T(0.01)) {
 // 1 / (1 + exp(-x)); the gradient g * y * (1 - y).
 template <class T>
 Tensor<T> sigmoid(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("sigmoid");
   return detail::unary_saving_output(
       x, "sigmoid", [](T v) { return T(1) / (T(1) + std::exp(-v)); },
       [](T g, T y) { return g * (T(1) - y) * y; });
@@ -36,6 +38,7 @@ Tensor<T> sigmoid(const Tensor<T>& x) {
 // The gradient g * (1 - y^2).
 template <class T>
 Tensor<T> tanh(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("tanh");
   return detail::unary_saving_output(
       x, "tanh", [](T v) { return std::tanh(v); }, [](T g, T y) { return g * (T(1) - y * y); });
 }
@@ -43,6 +46,7 @@ Tensor<T> tanh(const Tensor<T>& x) {
 // x for x > 0, alpha * (exp(x) - 1) otherwise.
 template <class T>
 Tensor<T> elu(const Tensor<T>& x, type_identity_t<T> alpha = T(1)) {
+  GATEDRCCB_PROFILE("elu");
   return detail::unary_saving_input(
       x, "elu", [alpha](T v) { return v > T(0) ? v : alpha * std::expm1(v); },
       [alpha](T g, T v) { return v <= T(0) ? g * alpha * std::exp(v) : g; });
@@ -51,6 +55,7 @@ Tensor<T> elu(const Tensor<T>& x, type_identity_t<T> alpha = T(1)) {
 // The exact (erf) form: x * Phi(x) = 0.5 x (1 + erf(x / sqrt 2)); gradient Phi(x) + x * phi(x).
 template <class T>
 Tensor<T> gelu(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("gelu");
   return detail::unary_saving_input(
       x, "gelu", [](T v) { return T(0.5) * v * (T(1) + std::erf(v * T(M_SQRT1_2))); },
       [](T g, T v) {

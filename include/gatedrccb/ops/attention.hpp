@@ -48,6 +48,7 @@ struct Scratch {
 
 template <class T>
 Tensor<T> scaled_dot_product_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<T>& v) {
+  GATEDRCCB_PROFILE("scaled_dot_product_attention");
   const char* op = "scaled_dot_product_attention";
   if (q.dim() < 2 || k.dim() != q.dim() || v.dim() != q.dim())
     fail(op, "q ", q.shape(), ", k ", k.shape(), " and v ", v.shape(), " must have the same number (>= 2) of dims");
@@ -165,6 +166,7 @@ void scaled_rows(const T* src, int64_t rows, int64_t cols, int64_t ld, T div, T*
 
 template <class T>
 Tensor<T> linear_attention(const Tensor<T>& q, const Tensor<T>& k, const Tensor<T>& v) {
+  GATEDRCCB_PROFILE("linear_attention");
   const char* op = "linear_attention";
   if (q.dim() != 4 || k.dim() != 4 || v.dim() != 4)
     fail(op, "q ", q.shape(), ", k ", k.shape(), " and v ", v.shape(), " must be N×L×H×D, N×S×H×D, N×S×H×Dv");

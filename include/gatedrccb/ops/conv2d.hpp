@@ -143,6 +143,7 @@ Tensor<T> conv2d_impl(const Tensor<T>& input, const Tensor<T>& weight, const Ten
 template <class T>
 Tensor<T> conv2d(const Tensor<T>& input, const Tensor<T>& weight, const Tensor<T>& bias = {}, Int2 stride = 1,
                  Int2 padding = 0, Int2 dilation = 1, int64_t groups = 1) {
+  GATEDRCCB_PROFILE("conv2d");
   return detail::conv2d_impl(input, weight, bias, stride, padding, dilation, groups, detail::ConvPath::Auto);
 }
 

@@ -160,6 +160,7 @@ void convex_out_row(const T* e, const T* pad, int64_t C, int64_t W, int64_t f, T
 
 template <class T>
 Tensor<T> convex_upsample(const Tensor<T>& flow, const Tensor<T>& mask, int64_t factor) {
+  GATEDRCCB_PROFILE("convex_upsample");
   const char* op = "convex_upsample";
   check(flow.dim() == 4, op, "flow must be N×C×H×W, got ", flow.shape());
   check(factor >= 1, op, "factor must be >= 1, got ", factor);

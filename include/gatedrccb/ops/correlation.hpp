@@ -555,6 +555,7 @@ inline void corr_validate(const Shape& ls, const Shape& rs, const Shape& fs, con
 template <class T>
 Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const Tensor<T>& flow,
                             const Tensor<T>& offsets, CorrelationWindow window, int64_t groups, CorrelationMode mode) {
+  GATEDRCCB_PROFILE("group_correlation");
   check(left.defined() && right.defined() && flow.defined(), "group_correlation", "left, right and flow must be defined");
   const Shape os = offsets.defined() ? offsets.shape() : Shape{};
   detail::corr_validate(left.shape(), right.shape(), flow.shape(), offsets.defined() ? &os : nullptr, window, groups,

@@ -95,6 +95,7 @@ inline int64_t nearest_tap(T x, T y, int64_t H, int64_t W) {
 template <class T>
 Tensor<T> grid_sample(const Tensor<T>& input, const Tensor<T>& grid, SampleMode mode, PaddingMode padding_mode,
                       bool align_corners) {
+  GATEDRCCB_PROFILE("grid_sample");
   const Shape& is = input.shape();
   const Shape& gs = grid.shape();
   check(input.dim() == 4, "grid_sample", "input must be N×C×H×W, got ", is);

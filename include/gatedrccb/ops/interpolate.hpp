@@ -69,6 +69,7 @@ Taps1d<T> interp_taps(int64_t in, int64_t out, InterpMode mode, bool align_corne
 
 template <class T>
 Tensor<T> interpolate(const Tensor<T>& input, Int2 size, InterpMode mode, bool align_corners) {
+  GATEDRCCB_PROFILE("interpolate");
   const char* op = "interpolate";
   check(input.defined(), op, "input is undefined");
   check(input.dim() == 4, op, "input must be 4-d N×C×H×W, got ", input.shape());

@@ -5,6 +5,7 @@
 // order, so results are the same for any thread count.
 #include <vector>
 
+#include "../core/profiler.hpp"
 #include "../core/tensor.hpp"
 
 namespace gatedrccb {
@@ -44,6 +45,7 @@ Shape broadcast_strides(const Tensor<T>& t, const Shape& out) {
 // out = f(a, b) with NumPy broadcasting.
 template <class T, class F>
 Tensor<T> map2(const Tensor<T>& a, const Tensor<T>& b, const char* op, F f) {
+  GATEDRCCB_PROFILE(op);
   const Shape out_shape = broadcast_shapes(a.shape(), b.shape(), op);
   Tensor<T> out = Tensor<T>::empty(out_shape);
   T* o = out.data();

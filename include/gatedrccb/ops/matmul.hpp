@@ -143,6 +143,7 @@ Tensor<T> view_as_shape(const Tensor<T>& x, const Shape& shape) {
 
 template <class T>
 Tensor<T> matmul(const Tensor<T>& a, const Tensor<T>& b) {
+  GATEDRCCB_PROFILE("matmul");
   const int64_t da = a.dim(), db = b.dim();
   if (da == 0 || db == 0) fail("matmul", a.shape(), " and ", b.shape(), ": both arguments need at least 1 dim");
   const int64_t ka = a.shape()[size_t(da - 1)];
@@ -204,6 +205,7 @@ Tensor<T> matmul(const Tensor<T>& a, const Tensor<T>& b) {
 // y = x Wᵀ + b: x ...×in, weight out×in, bias out (undefined: none) -> ...×out.
 template <class T>
 Tensor<T> linear(const Tensor<T>& x, const Tensor<T>& weight, const Tensor<T>& bias = {}) {
+  GATEDRCCB_PROFILE("linear");
   if (!weight.defined() || weight.dim() != 2)
     fail("linear", "weight ", weight.defined() ? weight.shape() : Shape{}, " must be 2-D (out×in)");
   if (x.dim() == 0) fail("linear", "input ", x.shape(), " needs at least 1 dim");

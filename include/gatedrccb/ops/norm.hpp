@@ -490,6 +490,7 @@ template <class T>
 Tensor<T> batch_norm(const Tensor<T>& input, const Tensor<T>& running_mean, const Tensor<T>& running_var,
                      const Tensor<T>& weight = {}, const Tensor<T>& bias = {}, bool training = false,
                      type_identity_t<T> momentum = T(0.1), type_identity_t<T> eps = T(1e-5)) {
+  GATEDRCCB_PROFILE("batch_norm");
   using A = detail::acc_t<T>;
   const char* op = "batch_norm";
   const Shape& sh = input.shape();
@@ -582,6 +583,7 @@ Tensor<T> batch_norm(const Tensor<T>& input, const Tensor<T>& running_mean, cons
 // deviation from PyTorch's argument list): each (n, c) plane is normalised by its own mean and variance.
 template <class T>
 Tensor<T> instance_norm(const Tensor<T>& input, type_identity_t<T> eps = T(1e-5)) {
+  GATEDRCCB_PROFILE("instance_norm");
   const char* op = "instance_norm";
   const Shape& sh = input.shape();
   if (input.dim() < 3) fail(op, "input of shape ", sh, " needs at least 3 dims (N×C×spatial)");
@@ -594,6 +596,7 @@ Tensor<T> instance_norm(const Tensor<T>& input, type_identity_t<T> eps = T(1e-5)
 template <class T>
 Tensor<T> layer_norm(const Tensor<T>& input, Shape normalized_shape, const Tensor<T>& weight = {},
                      const Tensor<T>& bias = {}, type_identity_t<T> eps = T(1e-5)) {
+  GATEDRCCB_PROFILE("layer_norm");
   const char* op = "layer_norm";
   const Shape& sh = input.shape();
   const size_t k = normalized_shape.size();
@@ -615,6 +618,7 @@ Tensor<T> layer_norm(const Tensor<T>& input, Shape normalized_shape, const Tenso
 template <class T>
 Tensor<T> group_norm(const Tensor<T>& input, int64_t num_groups, const Tensor<T>& weight = {},
                      const Tensor<T>& bias = {}, type_identity_t<T> eps = T(1e-5)) {
+  GATEDRCCB_PROFILE("group_norm");
   const char* op = "group_norm";
   const Shape& sh = input.shape();
   if (input.dim() < 2) fail(op, "input of shape ", sh, " needs at least 2 dims (N×C×...)");

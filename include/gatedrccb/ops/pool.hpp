@@ -276,6 +276,7 @@ inline void avg_pool_grad_rows_avx512(const float* v, const PoolGeom& g, const A
 template <class T>
 Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2 padding = 0, bool ceil_mode = false,
                      bool count_include_pad = true) {
+  GATEDRCCB_PROFILE("avg_pool2d");
   check(input.defined(), "avg_pool2d", "input is undefined");
   const detail::PoolGeom g = detail::pool_geom("avg_pool2d", input.shape(), kernel_size, stride, padding, 1, ceil_mode);
   Tensor<T> x = input.detached_contiguous();
@@ -362,6 +363,7 @@ Tensor<T> avg_pool2d(const Tensor<T>& input, Int2 kernel_size) {
 template <class T>
 Tensor<T> max_pool2d(const Tensor<T>& input, Int2 kernel_size, Int2 stride, Int2 padding = 0, Int2 dilation = 1,
                      bool ceil_mode = false) {
+  GATEDRCCB_PROFILE("max_pool2d");
   check(input.defined(), "max_pool2d", "input is undefined");
   const detail::PoolGeom g =
       detail::pool_geom("max_pool2d", input.shape(), kernel_size, stride, padding, dilation, ceil_mode);

@@ -161,16 +161,19 @@ Tensor<T> amax_impl(const Tensor<T>& x, const std::vector<bool>& red, bool keepd
 // Sum of every element: a 0-dim tensor.
 template <class T>
 Tensor<T> sum(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("sum");
   return detail::full_sum(x, "sum", false);
 }
 // Mean of every element: a 0-dim tensor (NaN for an empty tensor).
 template <class T>
 Tensor<T> mean(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("mean");
   return detail::full_sum(x, "mean", true);
 }
 
 template <class T>
 Tensor<T> sum(const Tensor<T>& x, const std::vector<int64_t>& dims, bool keepdim = false) {
+  GATEDRCCB_PROFILE("sum");
   return detail::sum_impl(x, detail::reduce_flags(x.shape(), dims, "sum"), keepdim, "sum", false);
 }
 template <class T>
@@ -179,6 +182,7 @@ Tensor<T> sum(const Tensor<T>& x, int64_t dim, bool keepdim = false) {
 }
 template <class T>
 Tensor<T> mean(const Tensor<T>& x, const std::vector<int64_t>& dims, bool keepdim = false) {
+  GATEDRCCB_PROFILE("mean");
   return detail::sum_impl(x, detail::reduce_flags(x.shape(), dims, "mean"), keepdim, "mean", true);
 }
 template <class T>

@@ -78,6 +78,7 @@ Tensor<T> record_view(Tensor<T> out, const Tensor<T>& x, const char* name, Back 
 // x with a new shape of the same element count (one dim may be -1). A view when x is contiguous, else a copy.
 template <class T>
 Tensor<T> reshape(const Tensor<T>& x, const Shape& shape) {
+  GATEDRCCB_PROFILE("reshape");
   return detail::reshape_impl(x, shape, "reshape");
 }
 
@@ -104,6 +105,7 @@ Tensor<T> flatten(const Tensor<T>& x, int64_t start_dim = 0, int64_t end_dim = -
 // Dims reordered: out.shape[i] = x.shape[dims[i]]. A view.
 template <class T>
 Tensor<T> permute(const Tensor<T>& x, const std::vector<int64_t>& dims) {
+  GATEDRCCB_PROFILE("permute");
   const Shape& sh = x.shape();
   const int64_t nd = x.dim();
   if (int64_t(dims.size()) != nd)
@@ -141,6 +143,7 @@ Tensor<T> transpose(const Tensor<T>& x, int64_t dim0, int64_t dim1) {
 // Elements start..start+length-1 along dim (start may be negative, counted from the end). A view.
 template <class T>
 Tensor<T> narrow(const Tensor<T>& x, int64_t dim, int64_t start, int64_t length) {
+  GATEDRCCB_PROFILE("narrow");
   const Shape& sh = x.shape();
   if (x.dim() == 0) fail("narrow", "cannot narrow a 0-dim tensor (shape ", sh, ")");
   const int64_t d = wrap_dim(dim, x.dim(), "narrow", sh);
@@ -258,6 +261,7 @@ Tensor<T> squeeze(const Tensor<T>& x) {
 // Tensors joined along an existing dim; all other sizes must match. A new contiguous tensor.
 template <class T>
 Tensor<T> cat(const std::vector<Tensor<T>>& xs, int64_t dim = 0) {
+  GATEDRCCB_PROFILE("cat");
   if (xs.empty()) fail("cat", "needs at least one tensor, got an empty list");
   for (size_t i = 0; i < xs.size(); ++i)
     if (!xs[i].defined()) fail("cat", "tensor ", i, " is undefined");

@@ -139,6 +139,7 @@ Tensor<T> softmax_impl(const Tensor<T>& x, int64_t dim, bool log) {
 
 template <class T>
 Tensor<T> softmax(const Tensor<T>& x, int64_t dim) {
+  GATEDRCCB_PROFILE("softmax");
   return detail::softmax_impl(x, dim, false);
 }
 

@@ -86,6 +86,7 @@ Tensor<T> sqrt(const Tensor<T>& x) {
 // Gradient g * sgn(x): 0 at x = 0, NaN for NaN x.
 template <class T>
 Tensor<T> abs(const Tensor<T>& x) {
+  GATEDRCCB_PROFILE("abs");
   return detail::unary_saving_input(
       x, "abs", [](T v) { return std::abs(v); },
       [](T g, T v) { return v > T(0) ? g : (v < T(0) ? -g : (v == T(0) ? T(0) : v)); });
