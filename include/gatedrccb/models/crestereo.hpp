@@ -23,7 +23,7 @@
 //
 // What does not change across iterations is computed once per forward: the offsets, the self- and the cross-attended
 // 1/16 features (the port recomputes the cross-attention on every 1/16 iteration; its inputs are constant, so this is
-// exact). Eval mode computes the mask head and the convex upsampling only where an output needs them (the last
+// exact) and each level's right features in the correlation's own layout (prepare_correlation_right). Eval mode computes the mask head and the convex upsampling only where an output needs them (the last
 // iteration of each level).
 #include <memory>
 #include <string>
@@ -108,12 +108,13 @@ class CREStereo : public nn::Module<T> {
       }
 
       Tensor<T> u;  // the convex-upsampled flow of a level's last iteration
+      const CorrelationRight<T> r16 = prepare_correlation_right(att.second);
       Tensor<T> flow16 = Tensor<T>::zeros({N, 2, f1_16.size(2), f1_16.size(3)});
       for (int64_t it = 0; it < coarse; ++it) {
         const bool need_up = training || it + 1 == coarse;
         flow16 = flow16.detach();
-        Tensor<T> corr = group_correlation(att.first, att.second, flow16, off16, window(it), config.groups,
-                                           CorrelationMode::Sample);
+        Tensor<T> corr =
+            group_correlation(att.first, r16, flow16, off16, window(it), config.groups, CorrelationMode::Sample);
         auto [n2, mask, delta] = update_block->forward(net16, inp16, corr, flow16, need_up);
         net16 = n2;
         flow16 = flow16 + delta;
@@ -124,10 +125,11 @@ class CREStereo : public nn::Module<T> {
       }
       Tensor<T> flow8 = coarse > 0 ? resize(u, f1_8.size(2), f1_8.size(3)) * T(-double(f1_8.size(2)) / double(u.size(2)))
                                    : Tensor<T>::zeros({N, 2, f1_8.size(2), f1_8.size(3)});
+      const CorrelationRight<T> r8 = prepare_correlation_right(f2_8);
       for (int64_t it = 0; it < coarse; ++it) {
         const bool need_up = training || it + 1 == coarse;
         flow8 = flow8.detach();
-        Tensor<T> corr = group_correlation(f1_8, f2_8, flow8, off8, window(it), config.groups, CorrelationMode::Sample);
+        Tensor<T> corr = group_correlation(f1_8, r8, flow8, off8, window(it), config.groups, CorrelationMode::Sample);
         auto [n2, mask, delta] = update_block->forward(net8, inp8, corr, flow8, need_up);
         net8 = n2;
         flow8 = flow8 + delta;
@@ -139,11 +141,12 @@ class CREStereo : public nn::Module<T> {
       flow = coarse > 0 ? resize(u, h4, w4) * T(-double(h4) / double(u.size(2))) : Tensor<T>::zeros({N, 2, h4, w4});
     }
     Tensor<T> last;
+    const CorrelationRight<T> r4 = prepare_correlation_right(f2);
     for (int64_t it = 0; it < iters; ++it) {
       const bool need_up = training || it + 1 == iters;
       flow = flow.detach();
-      Tensor<T> corr = group_correlation(f1, f2, flow, Tensor<T>(), window(it), config.groups,
-                                         CorrelationMode::WarpThenShift);
+      Tensor<T> corr =
+          group_correlation(f1, r4, flow, Tensor<T>(), window(it), config.groups, CorrelationMode::WarpThenShift);
       auto [n2, mask, delta] = update_block->forward(net, inp, corr, flow, need_up);
       net = n2;
       flow = flow + delta;

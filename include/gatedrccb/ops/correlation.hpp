@@ -552,11 +552,37 @@ inline void corr_validate(const Shape& ls, const Shape& rs, const Shape& fs, con
 
 }  // namespace detail
 
+// The right map in the layout the correlation reads (channels-last, N×(H_r·W_r)×C), prepared once for a cascade
+// whose right features do not change between iterations (CREStereo calls the correlation every iteration with the
+// same right map); `right` is the map itself, through which the gradient flows. The copy is a snapshot: prepare
+// again after writing into `right` in place.
 template <class T>
-Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const Tensor<T>& flow,
+struct CorrelationRight {
+  Tensor<T> right;
+  Tensor<T> channels_last;
+};
+
+template <class T>
+CorrelationRight<T> prepare_correlation_right(const Tensor<T>& right) {
+  check(right.defined() && right.dim() == 4, "prepare_correlation_right", "right ",
+        right.defined() ? right.shape() : Shape{}, " must be N×C×H×W");
+  const Shape& rs = right.shape();
+  Tensor<T> cl = Tensor<T>::empty({rs[0], rs[2] * rs[3], rs[1]});
+  detail::to_channels_last(right.detached_contiguous().data(), cl.data(), rs[0], rs[1], rs[2] * rs[3]);
+  return {right, cl};
+}
+
+// group_correlation with a prepared right map (the same result as with `prepared.right`, without its copy).
+template <class T>
+Tensor<T> group_correlation(const Tensor<T>& left, const CorrelationRight<T>& prepared, const Tensor<T>& flow,
                             const Tensor<T>& offsets, CorrelationWindow window, int64_t groups, CorrelationMode mode) {
   GATEDRCCB_PROFILE("group_correlation");
+  const Tensor<T>& right = prepared.right;
   check(left.defined() && right.defined() && flow.defined(), "group_correlation", "left, right and flow must be defined");
+  check(prepared.channels_last.defined() &&
+            prepared.channels_last.shape() == Shape{right.size(0), right.size(2) * right.size(3), right.size(1)},
+        "group_correlation", "the prepared right map does not match right ", right.shape(),
+        " (make it with prepare_correlation_right)");
   const Shape os = offsets.defined() ? offsets.shape() : Shape{};
   detail::corr_validate(left.shape(), right.shape(), flow.shape(), offsets.defined() ? &os : nullptr, window, groups,
                         mode);
@@ -583,13 +609,10 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   const bool rec = autograd::should_record<T>({&left, &right, &flow, &offsets});
   // Kept for the backward when recording, else per-thread scratch.
   Tensor<T> rc, lc, wc;
-  if (rec) {
-    rc = Tensor<T>::empty({N, Pr, C});
-    lc = Tensor<T>::empty({N, P, C});  // written row by row by the forward's blocks
-  }
-  T* Rw = rec ? rc.data() : detail::corr_scratch<T>(0, size_t(N * Pr * C));
-  detail::to_channels_last(right.detached_contiguous().data(), Rw, N, C, Pr);
-  const T* R = Rw;
+  if (rec) lc = Tensor<T>::empty({N, P, C});  // written row by row by the forward's blocks
+  // The prepared copy is never written, so the backward may keep it as is.
+  if (rec) rc = prepared.channels_last;
+  const T* R = prepared.channels_last.data();
   T* Wd = nullptr;
   const T* F = fl.data();
   const T* O = of.defined() ? of.data() : nullptr;
@@ -783,12 +806,25 @@ Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const
   return out;
 }
 
+template <class T>
+Tensor<T> group_correlation(const Tensor<T>& left, const Tensor<T>& right, const Tensor<T>& flow,
+                            const Tensor<T>& offsets, CorrelationWindow window, int64_t groups, CorrelationMode mode) {
+  check(left.defined() && right.defined() && flow.defined(), "group_correlation", "left, right and flow must be defined");
+  const Shape os = offsets.defined() ? offsets.shape() : Shape{};
+  detail::corr_validate(left.shape(), right.shape(), flow.shape(), offsets.defined() ? &os : nullptr, window, groups,
+                        mode);
+  return group_correlation(left, prepare_correlation_right(right), flow, offsets, window, groups, mode);
+}
+
 }  // namespace gatedrccb
 
 // The specialisations the compiled component instantiates once (core/instances.hpp).
 #define GATEDRCCB_CORRELATION_INSTANCES(X, T) \
   X Tensor<T> group_correlation<T>(const Tensor<T>&, const Tensor<T>&, const Tensor<T>&, const Tensor<T>&,       \
-                                    CorrelationWindow, int64_t, CorrelationMode);
+                                    CorrelationWindow, int64_t, CorrelationMode);                                   \
+  X Tensor<T> group_correlation<T>(const Tensor<T>&, const CorrelationRight<T>&, const Tensor<T>&,                \
+                                    const Tensor<T>&, CorrelationWindow, int64_t, CorrelationMode);                 \
+  X CorrelationRight<T> prepare_correlation_right<T>(const Tensor<T>&);
 namespace gatedrccb {
 GATEDRCCB_EXTERN_INSTANCES(GATEDRCCB_CORRELATION_INSTANCES)
 }  // namespace gatedrccb
