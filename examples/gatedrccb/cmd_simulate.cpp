@@ -1,7 +1,6 @@
 // `gatedrccb simulate`: renders procedural frames of the paper's sensor rig into this project's dataset layout
 // (data/own_layout.hpp, docs/SIMULATOR.md). Same seed -> byte-identical files for any --threads; a run that was
 // interrupted is resumed by running it again (complete frames are skipped).
-#include <chrono>
 #include <cstdio>
 #include <sstream>
 #include <string>
@@ -12,6 +11,7 @@
 #include <gatedrccb/imaging/simulator.hpp>
 
 #include "commands.hpp"
+#include "progress.hpp"
 
 namespace {
 
@@ -26,16 +26,6 @@ struct SimulateOptions {
   bool raw = false;
   bool quiet = false;
 };
-
-void progress(int64_t done, int64_t total, double secs, bool quiet) {
-  if (quiet) return;
-  const int width = 30;
-  const int fill = total > 0 ? int(width * done / total) : width;
-  std::fprintf(stderr, "\rsimulate [%.*s%*s] %lld/%lld frames, %.1f s", fill, "##############################",
-               width - fill, "", static_cast<long long>(done), static_cast<long long>(total), secs);
-  if (done == total) std::fprintf(stderr, "\n");
-  std::fflush(stderr);
-}
 
 int run_simulate(const SimulateOptions& o) {
   using namespace gatedrccb;
@@ -63,7 +53,7 @@ int run_simulate(const SimulateOptions& o) {
            "; use another --out or the same scale");
   }
   io::save_calibration(o.out + "/calib.json", data::rig_calibration(imaging::Rig::make(o.scale), cfg));
-  const auto t0 = std::chrono::steady_clock::now();
+  gatedrccb_cli::Progress bar("simulate", o.frames, "frames", o.quiet);
   std::vector<std::pair<uint64_t, bool>> done;
   int64_t skipped = 0;
   for (int64_t i = 0; i < o.frames; ++i) {
@@ -77,7 +67,7 @@ int run_simulate(const SimulateOptions& o) {
       data::write_frame(o.out, id, f);
     }
     done.emplace_back(uint64_t(i), night);
-    progress(i + 1, o.frames, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), o.quiet);
+    bar.update(i + 1);
   }
   data::write_splits(o.out, done);
   if (!o.quiet)

@@ -3,3 +3,4 @@
 #include "viz/colorize.hpp"
 #include "viz/contact_sheet.hpp"
 #include "viz/save_rgb.hpp"
+#include "viz/scale_bar.hpp"
