@@ -5,6 +5,7 @@
 #include "core/generator.hpp"
 #include "core/named_tensors.hpp"
 #include "core/parallel.hpp"
+#include "core/profiler.hpp"
 #include "core/scratch.hpp"
 #include "core/shape.hpp"
 #include "core/storage.hpp"

@@ -8,6 +8,7 @@
 #include "core/generator.hpp"
 #include "core/named_tensors.hpp"
 #include "core/parallel.hpp"
+#include "core/profiler.hpp"
 #include "core/scratch.hpp"
 #include "core/shape.hpp"
 #include "core/storage.hpp"
@@ -96,6 +97,7 @@
 #include "io/atomic_file.hpp"
 #include "io/binary_file.hpp"
 #include "io/npy.hpp"
+#include "io/pfm.hpp"
 #include "version.hpp"
 #if defined(GATEDRCCB_WITH_IO)
 #include "nn/state_dict.hpp"
