@@ -27,6 +27,7 @@
 #include <gatedrccb/viz/scale_bar.hpp>
 
 #include "commands.hpp"
+#include "infer_run.hpp"
 #include "infer_util.hpp"
 #include "progress.hpp"
 
@@ -52,24 +53,7 @@ gr::Tensor<float> run_pair(gr::models::CREStereo<float>& model, const inf::Infer
   if (l.shape() != r.shape())
     gr::fail("infer", "left ", p.left, " is ", hw_str(l), " but right ", p.right, " is ", hw_str(r),
              " (a rectified pair has one size)");
-  const int64_t h = l.size(1), w = l.size(2);
-  gr::Tensor<float> L = gr::unsqueeze(l, 0), R = gr::unsqueeze(r, 0);
-  if (eval.given()) {
-    L = gr::interpolate(L, {eval.h, eval.w}, gr::InterpMode::Bilinear, false);
-    R = gr::interpolate(R, {eval.h, eval.w}, gr::InterpMode::Bilinear, false);
-    how = "resized to " + std::to_string(eval.h) + "x" + std::to_string(eval.w);
-  } else {
-    L = inf::pad_to_multiple(L), R = inf::pad_to_multiple(R);
-    how = L.size(2) == h && L.size(3) == w ? "no padding" : "padded to " + hw_str(L);
-  }
-  const gr::Tensor<float> flow = gr::models::crestereo_infer(model, L, R, o.iters, o.passes);
-  gr::check(flow.defined() && flow.dim() == 4 && flow.size(0) == 1 && flow.size(1) >= 1 &&
-                flow.size(2) == L.size(2) && flow.size(3) == L.size(3),
-            "infer", "the network returned ", flow.defined() ? flow.shape() : gr::Shape{}, " for input ", L.shape());
-  gr::Tensor<float> d = gr::narrow(flow, 1, 0, 1);  // 1×1×H×W: channel 0 is the disparity
-  if (eval.given())
-    d = gr::interpolate(d.contiguous(), {h, w}, gr::InterpMode::Bilinear, false) * float(double(w) / double(eval.w));
-  return gr::reshape(inf::crop_top_left(d, h, w), {h, w});
+  return inf::disparity_at_input_size(model, l, r, o.iters, o.passes, eval, &how);
 }
 
 // The four files of one pair; every picture is computed before the first file is written, and each file is

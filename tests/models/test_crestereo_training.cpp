@@ -17,6 +17,7 @@
 #include <gatedrccb/models/crestereo_weights.hpp>
 #include <gatedrccb/nn/linear.hpp>
 
+#include "../../examples/gatedrccb/infer_run.hpp"
 #include "gradcheck.hpp"
 
 namespace gr = gatedrccb;
@@ -125,4 +126,24 @@ TEST_CASE("load_crestereo_weights: round trip, and files of another model or con
                  "conv_offset_8.bias");
   cmd = "rm -rf " + dir;
   CHECK(std::system(cmd.c_str()) == 0);
+}
+
+TEST_CASE("infer's network step: odd sizes are padded to a multiple of 8 and cropped back, --size resizes") {
+  gr::Generator gen(9);
+  CREStereo<float> m(CREStereoConfig::cpu_small(), gen);
+  namespace inf = gatedrccb_cli::infer;
+  const TF l = TF::rand({3, 37, 53}, gen) * 255.f, r = TF::rand({3, 37, 53}, gen) * 255.f;
+  std::string how;
+  const TF d = inf::disparity_at_input_size(m, l, r, 2, 2, inf::EvalSize{}, &how);
+  CHECK(d.shape() == gr::Shape{37, 53});
+  CHECK(how == "padded to 40x56");
+  // The same as running the padded pair by hand and cropping its channel 0.
+  const TF ref = gr::models::crestereo_infer(m, inf::pad_to_multiple(gr::unsqueeze(l, 0)),
+                                             inf::pad_to_multiple(gr::unsqueeze(r, 0)), 2, 2);
+  CHECK(same_bits(d, gr::reshape(inf::crop_top_left(gr::narrow(ref, 1, 0, 1), 37, 53), {37, 53})));
+  const TF e = inf::disparity_at_input_size(m, l, r, 2, 1, inf::parse_size("32x48"), &how);
+  CHECK(e.shape() == gr::Shape{37, 53});
+  CHECK(how == "resized to 32x48");
+  CHECK_GR_ERROR(inf::disparity_at_input_size(m, l, TF::zeros({3, 37, 52}), 2, 1, inf::EvalSize{}), "infer",
+                 "[3,37,53]", "[3,37,52]");
 }
