@@ -88,6 +88,7 @@
 #include "models/crestereo_infer.hpp"
 #include "models/crestereo_update.hpp"
 #include "models/loftr.hpp"
+#include "models/mpvit_blocks.hpp"
 #include "losses/sequence_loss.hpp"
 #include "data/collate.hpp"
 #include "data/dataset.hpp"

@@ -6,6 +6,7 @@
 #include "models/crestereo_infer.hpp"
 #include "models/crestereo_update.hpp"
 #include "models/loftr.hpp"
+#include "models/mpvit_blocks.hpp"
 // Checkpoint files need the I/O libraries: included when GATEDRCCB_WITH_IO is defined (the
 // gatedrccb::io target defines it), or include them by name.
 #if defined(GATEDRCCB_WITH_IO)
