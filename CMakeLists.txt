@@ -77,6 +77,10 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
       "${PROJECT_SOURCE_DIR}/tests/emulation" "${GATEDRCCB_SIMDE_DIR}")
     target_compile_definitions(gatedrccb_dev_flags INTERFACE
       __AVX512F__ SIMDE_X86_AVX512F_NO_NATIVE EIGEN_DONT_VECTORIZE)
+    # GCC warns that SIMDe's 64-byte vector types change the ABI without AVX-512 (-Wpsabi), reported at the
+    # explicit instantiations of src/gemm.cpp, so -Werror stopped the compiled component: no emulated type crosses
+    # an ABI boundary here (every TU of the program is built with these flags).
+    target_compile_options(gatedrccb_dev_flags INTERFACE -Wno-psabi)
   endif()
   # Tests and tools always run optimised, whatever the build type says (the suite must run in minutes).
   target_compile_options(gatedrccb_dev_flags INTERFACE $<$<NOT:$<CONFIG:Release,RelWithDebInfo>>:-O2>)
@@ -85,6 +89,27 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
   # instead of in every test, tool and benchmark TU. OFF builds everything header-only, as a user's program is.
   option(GATEDRCCB_COMPILED "Tests, tools and benchmarks link the op instances compiled once (gatedrccb::kernels)" ON)
   file(GLOB gatedrccb_instance_srcs CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/src/*.cpp")
+  # Emulated builds compile every kernel lane by lane, so each src/<op>.cpp costs several times its native time:
+  # GATEDRCCB_EMULATED_INSTANCES (a regex on <op>) keeps only the ops the suites built need (CI's emulated ops_conv
+  # stage: ^(conv2d|gemm|unfold)$, the op headers its tests reach). An op left out whose extern declarations a test
+  # sees fails at link time (undefined gatedrccb::...<float>), never silently.
+  if(GATEDRCCB_EMULATE_AVX512)
+    set(GATEDRCCB_EMULATED_INSTANCES "" CACHE STRING
+      "Emulated builds: regex, compile only the src/<op>.cpp instances whose <op> matches (empty: all)")
+    if(GATEDRCCB_EMULATED_INSTANCES)
+      set(kept "")
+      foreach(src IN LISTS gatedrccb_instance_srcs)
+        get_filename_component(op "${src}" NAME_WE)
+        if(op MATCHES "${GATEDRCCB_EMULATED_INSTANCES}")
+          list(APPEND kept "${src}")
+        endif()
+      endforeach()
+      if(NOT kept)
+        message(FATAL_ERROR "GATEDRCCB_EMULATED_INSTANCES '${GATEDRCCB_EMULATED_INSTANCES}' matches no src/<op>.cpp")
+      endif()
+      set(gatedrccb_instance_srcs ${kept})
+    endif()
+  endif()
   # gatedrccb_add_kernels(<target> [definitions...]): a static library of the instances, compiled with the flags
   # (and definitions) of the targets that link it; a target linking it gets GATEDRCCB_COMPILED_INSTANCES. The
   # definitions must match theirs: the instances share inline code with every TU of the program.
