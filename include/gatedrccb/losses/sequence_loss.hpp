@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "../core/autograd.hpp"
 #include "../ops/arithmetic.hpp"
 #include "../ops/reduce.hpp"
 #include "../ops/shape_ops.hpp"
@@ -17,17 +18,6 @@
 
 namespace gatedrccb {
 namespace losses {
-
-namespace detail {
-template <class T>
-bool all_finite(const Tensor<T>& t) {
-  const Tensor<T> c = t.contiguous();
-  const T* p = c.data();
-  for (int64_t i = 0; i < c.numel(); ++i)
-    if (!std::isfinite(p[i])) return false;
-  return true;
-}
-}  // namespace detail
 
 // disparity: N×1×H×W (or N×2×H×W, whose second channel is the vertical target); valid: N×1×H×W or undefined.
 template <class T>
@@ -39,10 +29,10 @@ Tensor<T> sequence_loss(const std::vector<Tensor<T>>& predictions, const Tensor<
         "disparity ", disparity.defined() ? disparity.shape() : Shape{}, " must be N×1×H×W or N×2×H×W");
   const int64_t N = disparity.size(0), H = disparity.size(2), W = disparity.size(3);
   check(gamma > 0 && std::isfinite(gamma), op, "gamma must be positive and finite, got ", gamma);
-  check(detail::all_finite(disparity), op, "disparity ", disparity.shape(), " holds non-finite values");
+  check(autograd::all_finite(disparity), op, "disparity ", disparity.shape(), " holds non-finite values");
   if (valid.defined()) {
     check(valid.shape() == Shape{N, 1, H, W}, op, "valid ", valid.shape(), " must be N×1×H×W = ", Shape{N, 1, H, W});
-    check(detail::all_finite(valid), op, "valid ", valid.shape(), " holds non-finite values");
+    check(autograd::all_finite(valid), op, "valid ", valid.shape(), " holds non-finite values");
   }
   const Tensor<T> gt = disparity.size(1) == 2 ? disparity : cat({disparity, Tensor<T>::zeros({N, 1, H, W})}, 1);
   const int64_t n = int64_t(predictions.size());
@@ -51,7 +41,7 @@ Tensor<T> sequence_loss(const std::vector<Tensor<T>>& predictions, const Tensor<
     const Tensor<T>& p = predictions[size_t(i)];
     check(p.defined() && p.shape() == gt.shape(), op, "prediction ", i, " ", p.defined() ? p.shape() : Shape{},
           " must have the ground truth's shape ", gt.shape());
-    check(detail::all_finite(p), op, "prediction ", i, " of ", n, " holds non-finite values");
+    check(autograd::all_finite(p), op, "prediction ", i, " of ", n, " holds non-finite values");
     Tensor<T> err = abs(p - gt);
     if (valid.defined()) err = valid * err;
     Tensor<T> term = mean(err) * T(std::pow(gamma, double(n - 1 - i)));

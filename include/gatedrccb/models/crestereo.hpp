@@ -23,8 +23,9 @@
 //
 // What does not change across iterations is computed once per forward: the offsets, the self- and the cross-attended
 // 1/16 features (the port recomputes the cross-attention on every 1/16 iteration; its inputs are constant, so this is
-// exact) and each level's right features in the correlation's own layout (prepare_correlation_right). Eval mode computes the mask head and the convex upsampling only where an output needs them (the last
-// iteration of each level).
+// exact) and each level's right features in the correlation's own layout (prepare_correlation_right). Eval mode
+// computes the mask head and the convex upsampling only where an output needs them (the last iteration of each
+// level).
 #include <memory>
 #include <string>
 #include <vector>
@@ -73,7 +74,7 @@ class CREStereo : public nn::Module<T> {
     const bool training = this->is_training();
     std::unique_ptr<NoGradGuard> no_grad;
     if (!training) no_grad = std::make_unique<NoGradGuard>();
-    const int64_t N = left.size(0), hd = config.hidden_channels(), f = CREStereoConfig::upsample_factor;
+    const int64_t N = left.size(0), hd = config.hidden_channels();
 
     // Features of both images in one encoder call (instance norm keeps them apart), split back.
     Tensor<T> feats;
@@ -85,9 +86,6 @@ class CREStereo : public nn::Module<T> {
     Tensor<T> net = tanh(narrow(f1, 1, 0, hd)), inp = relu(narrow(f1, 1, hd, hd));
 
     std::vector<Tensor<T>> preds;
-    auto keep = [&](Tensor<T> p) {
-      if (training) preds.push_back(std::move(p));
-    };
     const int64_t h4 = f1.size(2), w4 = f1.size(3);
     const int64_t coarse = iters / config.coarse_divisor;
     Tensor<T> flow;  // the 1/4 level's starting flow
@@ -107,55 +105,29 @@ class CREStereo : public nn::Module<T> {
         att = attend(f1_16, f2_16);
       }
 
-      Tensor<T> u;  // the convex-upsampled flow of a level's last iteration
-      const CorrelationRight<T> r16 = prepare_correlation_right(att.second);
-      Tensor<T> flow16 = Tensor<T>::zeros({N, 2, f1_16.size(2), f1_16.size(3)});
-      for (int64_t it = 0; it < coarse; ++it) {
-        const bool need_up = training || it + 1 == coarse;
-        flow16 = flow16.detach();
-        Tensor<T> corr =
-            group_correlation(att.first, r16, flow16, off16, window(it), config.groups, CorrelationMode::Sample);
-        auto [n2, mask, delta] = update_block->forward(net16, inp16, corr, flow16, need_up);
-        net16 = n2;
-        flow16 = flow16 + delta;
-        if (need_up) {
-          u = convex_upsample(flow16, mask, f);
-          keep(resize(u, 4 * u.size(2), 4 * u.size(3)) * T(-4));
-        }
-      }
-      Tensor<T> flow8 = coarse > 0 ? resize(u, f1_8.size(2), f1_8.size(3)) * T(-double(f1_8.size(2)) / double(u.size(2)))
-                                   : Tensor<T>::zeros({N, 2, f1_8.size(2), f1_8.size(3)});
-      const CorrelationRight<T> r8 = prepare_correlation_right(f2_8);
-      for (int64_t it = 0; it < coarse; ++it) {
-        const bool need_up = training || it + 1 == coarse;
-        flow8 = flow8.detach();
-        Tensor<T> corr = group_correlation(f1_8, r8, flow8, off8, window(it), config.groups, CorrelationMode::Sample);
-        auto [n2, mask, delta] = update_block->forward(net8, inp8, corr, flow8, need_up);
-        net8 = n2;
-        flow8 = flow8 + delta;
-        if (need_up) {
-          u = convex_upsample(flow8, mask, f);
-          keep(resize(u, 2 * u.size(2), 2 * u.size(3)) * T(-2));
-        }
-      }
+      // 1/16 from a zero flow, then 1/8 from the 1/16 result (u: the convex-upsampled flow of a level's last
+      // iteration); predictions −4·resize(u, 4×) and −2·resize(u, 2×).
+      // Training keeps every prediction; eval mode computes none of the coarse ones.
+      Tensor<T> u = run_level(att.first, prepare_correlation_right(att.second), off16, CorrelationMode::Sample, net16,
+                              inp16, Tensor<T>::zeros({N, 2, f1_16.size(2), f1_16.size(3)}), coarse,
+                              [&](const Tensor<T>& up) {
+                                if (training) preds.push_back(resize(up, 4 * up.size(2), 4 * up.size(3)) * T(-4));
+                              });
+      const int64_t h8 = f1_8.size(2), w8 = f1_8.size(3);
+      Tensor<T> flow8 =
+          coarse > 0 ? resize(u, h8, w8) * T(-double(h8) / double(u.size(2))) : Tensor<T>::zeros({N, 2, h8, w8});
+      u = run_level(f1_8, prepare_correlation_right(f2_8), off8, CorrelationMode::Sample, net8, inp8, flow8, coarse,
+                    [&](const Tensor<T>& up) {
+                      if (training) preds.push_back(resize(up, 2 * up.size(2), 2 * up.size(3)) * T(-2));
+                    });
       flow = coarse > 0 ? resize(u, h4, w4) * T(-double(h4) / double(u.size(2))) : Tensor<T>::zeros({N, 2, h4, w4});
     }
-    Tensor<T> last;
-    const CorrelationRight<T> r4 = prepare_correlation_right(f2);
-    for (int64_t it = 0; it < iters; ++it) {
-      const bool need_up = training || it + 1 == iters;
-      flow = flow.detach();
-      Tensor<T> corr =
-          group_correlation(f1, r4, flow, Tensor<T>(), window(it), config.groups, CorrelationMode::WarpThenShift);
-      auto [n2, mask, delta] = update_block->forward(net, inp, corr, flow, need_up);
-      net = n2;
-      flow = flow + delta;
-      if (need_up) {
-        last = -convex_upsample(flow, mask, f);
-        keep(last);
-      }
-    }
-    if (!training) preds.push_back(last);
+    // 1/4: warp-then-shift without offsets; predictions −convex_up4(f).
+    const Tensor<T> u4 = run_level(f1, prepare_correlation_right(f2), Tensor<T>(), CorrelationMode::WarpThenShift, net,
+                                   inp, flow, iters, [&](const Tensor<T>& up) {
+                                     if (training) preds.push_back(-up);
+                                   });
+    if (!training) preds.push_back(-u4);
     return preds;
   }
 
@@ -184,6 +156,29 @@ class CREStereo : public nn::Module<T> {
       check(flow_init.dim() == 4 && flow_init.size(0) == left.size(0) && flow_init.size(1) == 2 &&
                 flow_init.size(2) > 0 && flow_init.size(3) > 0,
             op, "flow_init ", flow_init.shape(), " must be N×2×h×w with N = ", left.size(0));
+  }
+  // One level of the cascade: `n` iterations of correlation (window by iteration, the flow detached before each),
+  // update block and flow += Δflow, from `flow` with hidden state `net` and context `inp`. Returns the convex
+  // upsampling of the last iteration's flow (undefined when n = 0); `emit` receives the upsampling of every
+  // iteration whose prediction is kept (each in training mode; eval computes only the last, which the caller reads).
+  template <class Emit>
+  Tensor<T> run_level(const Tensor<T>& left, const CorrelationRight<T>& right, const Tensor<T>& offsets,
+                      CorrelationMode mode, Tensor<T> net, const Tensor<T>& inp, Tensor<T> flow, int64_t n, Emit emit) {
+    const bool training = this->is_training();
+    Tensor<T> up;
+    for (int64_t it = 0; it < n; ++it) {
+      const bool need_up = training || it + 1 == n;
+      flow = flow.detach();
+      Tensor<T> corr = group_correlation(left, right, flow, offsets, window(it), config.groups, mode);
+      auto [n2, mask, delta] = update_block->forward(net, inp, corr, flow, need_up);
+      net = n2;
+      flow = flow + delta;
+      if (need_up) {
+        up = convex_upsample(flow, mask, CREStereoConfig::upsample_factor);
+        emit(up);
+      }
+    }
+    return up;
   }
   CorrelationWindow window(int64_t it) const {
     return config.search_schedule[size_t(it % int64_t(config.search_schedule.size()))];
