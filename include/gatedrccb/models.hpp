@@ -7,7 +7,10 @@
 #include "models/crestereo_update.hpp"
 #include "models/csm.hpp"
 #include "models/loftr.hpp"
+#include "models/mpvit.hpp"
 #include "models/mpvit_blocks.hpp"
+#include "models/mpvit_config.hpp"
+#include "models/mpvit_neck.hpp"
 // Checkpoint files need the I/O libraries: included when GATEDRCCB_WITH_IO is defined (the
 // gatedrccb::io target defines it), or include them by name.
 #if defined(GATEDRCCB_WITH_IO)
