@@ -28,6 +28,7 @@
 // level).
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "../core/autograd.hpp"
@@ -39,6 +40,7 @@
 #include "../ops/interpolate.hpp"
 #include "../ops/pool.hpp"
 #include "../ops/shape_ops.hpp"
+#include "cascade.hpp"
 #include "crestereo_config.hpp"
 #include "crestereo_encoder.hpp"
 #include "crestereo_update.hpp"
@@ -102,7 +104,7 @@ class CREStereo : public nn::Module<T> {
       std::pair<Tensor<T>, Tensor<T>> att;
       {
         GATEDRCCB_PROFILE("CREStereo.attention");
-        att = attend(f1_16, f2_16);
+        att = attend_pair(*self_att_fn, *cross_att_fn, f1_16, f2_16);
       }
 
       // 1/16 from a zero flow, then 1/8 from the 1/16 result (u: the convex-upsampled flow of a level's last
@@ -157,31 +159,19 @@ class CREStereo : public nn::Module<T> {
                 flow_init.size(2) > 0 && flow_init.size(3) > 0,
             op, "flow_init ", flow_init.shape(), " must be N×2×h×w with N = ", left.size(0));
   }
-  // One level of the cascade: `n` iterations of correlation (window by iteration, the flow detached before each),
-  // update block and flow += Δflow, from `flow` with hidden state `net` and context `inp`. Returns the convex
-  // upsampling of the last iteration's flow (undefined when n = 0); `emit` receives the upsampling of every
-  // iteration whose prediction is kept (each in training mode; eval computes only the last, which the caller reads).
+  // One level of the cascade (run_cascade_level, cascade.hpp) with CREStereo's correlation: the window by
+  // iteration from config.search_schedule, the same left/right features and offsets at every iteration. Returns the
+  // convex upsampling of the last iteration's flow; `emit` receives every kept one (all in training mode).
   template <class Emit>
   Tensor<T> run_level(const Tensor<T>& left, const CorrelationRight<T>& right, const Tensor<T>& offsets,
                       CorrelationMode mode, Tensor<T> net, const Tensor<T>& inp, Tensor<T> flow, int64_t n, Emit emit) {
-    const bool training = this->is_training();
-    Tensor<T> up;
-    for (int64_t it = 0; it < n; ++it) {
-      const bool need_up = training || it + 1 == n;
-      flow = flow.detach();
-      Tensor<T> corr = group_correlation(left, right, flow, offsets, window(it), config.groups, mode);
-      auto [n2, mask, delta] = update_block->forward(net, inp, corr, flow, need_up);
-      net = n2;
-      flow = flow + delta;
-      if (need_up) {
-        up = convex_upsample(flow, mask, CREStereoConfig::upsample_factor);
-        emit(up);
-      }
-    }
-    return up;
-  }
-  CorrelationWindow window(int64_t it) const {
-    return config.search_schedule[size_t(it % int64_t(config.search_schedule.size()))];
+    return run_cascade_level(
+        *update_block, this->is_training(), std::move(net), inp, std::move(flow), n,
+        [&](int64_t it, const Tensor<T>& f, Tensor<T>&) {
+          return group_correlation(left, right, f, offsets, cascade_window(config.search_schedule, it), config.groups,
+                                   mode);
+        },
+        emit);
   }
   // 2·(x/255) − 1, in PyTorch's order of operations.
   static Tensor<T> normalize(const Tensor<T>& x) { return (x / T(255)) * T(2) - T(1); }
@@ -190,17 +180,6 @@ class CREStereo : public nn::Module<T> {
   }
   Tensor<T> offsets(nn::Conv2d<T>& conv, const Tensor<T>& x) const {
     return (sigmoid(conv.forward(x)) - T(0.5)) * T(config.offset_range * 2.0);
-  }
-  // Positional encoding, self-attention and cross-attention of the 1/16 maps, back to N×C×h×w.
-  std::pair<Tensor<T>, Tensor<T>> attend(const Tensor<T>& a, const Tensor<T>& b) {
-    const int64_t N = a.size(0), C = a.size(1), h = a.size(2), w = a.size(3);
-    Tensor<T> pe = reshape(position_encoding_sine<T>(C, h, w), {1, C, h, w});
-    auto tokens = [&](const Tensor<T>& x) { return reshape(permute(x + pe, {0, 2, 3, 1}), {N, h * w, C}); };
-    auto maps = [&](const Tensor<T>& x) { return permute(reshape(x, {N, h, w, C}), {0, 3, 1, 2}); };
-    auto s = self_att_fn->forward(tokens(a), tokens(b));
-    // The cross-attention reads the self-attended tokens as the port does (it reshapes them to maps and back).
-    auto c = cross_att_fn->forward(s.first, s.second);
-    return {maps(c.first), maps(c.second)};
   }
 };
 

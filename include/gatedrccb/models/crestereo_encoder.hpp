@@ -43,10 +43,15 @@ class ResidualBlock : public nn::Module<T> {
 template <class T>
 class BasicEncoder : public nn::Module<T> {
  public:
+  // in_channels: 3 for CREStereo's images; the Gated-RCCB network's gated branch feeds its gated slices.
   BasicEncoder(int64_t stem, const std::vector<int64_t>& layers, int64_t out_channels,
-               Generator& gen = default_generator())
-      : nn::Module<T>("BasicEncoder") {
-    conv1 = this->register_module("conv1", std::make_shared<nn::Conv2d<T>>(3, stem, 7, 2, 3, 1, 1, true, gen));
+               Generator& gen = default_generator(), int64_t in_channels = 3)
+      : nn::Module<T>("BasicEncoder"), in_channels(in_channels) {
+    check(in_channels > 0 && stem > 0 && out_channels > 0 && layers.size() == 3, "BasicEncoder", "in_channels=",
+          in_channels, ", stem=", stem, ", out_channels=", out_channels, " must be positive and layers (",
+          layers.size(), " widths) must have 3 entries");
+    conv1 = this->register_module("conv1",
+                                  std::make_shared<nn::Conv2d<T>>(in_channels, stem, 7, 2, 3, 1, 1, true, gen));
     int64_t in = stem;
     const int64_t strides[3] = {1, 2, 1};
     for (int l = 0; l < 3; ++l) {
@@ -62,13 +67,16 @@ class BasicEncoder : public nn::Module<T> {
     for (auto& m : this->named_modules())
       if (auto c = std::dynamic_pointer_cast<nn::Conv2d<T>>(m.second)) nn::init::kaiming_normal_(c->weight, 0, true, gen);
   }
-  // x: N×3×H×W (already normalised to [−1, 1]) -> N×out×ceil(H/4)×ceil(W/4).
+  // x: N×in_channels×H×W (already normalised to [−1, 1]) -> N×out×ceil(H/4)×ceil(W/4).
   Tensor<T> forward(const Tensor<T>& x) override {
+    if (x.dim() != 4 || x.size(1) != in_channels)
+      fail("BasicEncoder", "input ", x.shape(), " must be N×", in_channels, "×H×W");
     Tensor<T> y = relu(instance_norm(conv1->forward(x)));
     for (auto& s : stages) y = s->forward(y);
     return conv2->forward(y);
   }
 
+  int64_t in_channels;
   std::shared_ptr<nn::Conv2d<T>> conv1, conv2;
   std::shared_ptr<nn::Sequential<T>> stages[3];
 };

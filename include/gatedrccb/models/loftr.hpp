@@ -8,6 +8,9 @@
 //     MLP on concat[x, message] (2d → 2d, ReLU, 2d → d, no bias) and a LayerNorm; the output is x + MLP result.
 //   LocalFeatureTransformer(d_model, heads, "self" | "cross"): one such layer, applied as LoFTR does to a pair:
 //     self: a = L(a, a), b = L(b, b); cross: a = L(a, b), then b = L(b, a) with the updated a.
+//   attend_pair(self_att, cross_att, a, b): CREStereo's 1/16 step on two N×C×h×w maps: add the positional encoding,
+//     flatten to tokens, self-attention, cross-attention (on the self-attended tokens, as the port does), back to
+//     maps.
 // Tokens are N×L×C, row-major over the map (index y·W + x). Names as the PyTorch port: layers.0.q_proj, k_proj,
 // v_proj, merge, mlp.0, mlp.2, norm1, norm2; parameters with two or more dims start Xavier-uniform.
 #include <cmath>
@@ -106,6 +109,20 @@ class LocalFeatureTransformer : public nn::Module<T> {
   std::shared_ptr<nn::ModuleList<T>> layers;
   std::shared_ptr<LoFTREncoderLayer<T>> layer;
 };
+
+template <class T>
+std::pair<Tensor<T>, Tensor<T>> attend_pair(LocalFeatureTransformer<T>& self_att, LocalFeatureTransformer<T>& cross_att,
+                                            const Tensor<T>& a, const Tensor<T>& b) {
+  if (a.dim() != 4 || a.shape() != b.shape())
+    fail("attend_pair", "a ", a.shape(), " and b ", b.shape(), " must be N×C×h×w maps of one shape");
+  const int64_t N = a.size(0), C = a.size(1), h = a.size(2), w = a.size(3);
+  Tensor<T> pe = reshape(position_encoding_sine<T>(C, h, w), {1, C, h, w});
+  auto tokens = [&](const Tensor<T>& x) { return reshape(permute(x + pe, {0, 2, 3, 1}), {N, h * w, C}); };
+  auto maps = [&](const Tensor<T>& x) { return permute(reshape(x, {N, h, w, C}), {0, 3, 1, 2}); };
+  auto s = self_att.forward(tokens(a), tokens(b));
+  auto c = cross_att.forward(s.first, s.second);
+  return {maps(c.first), maps(c.second)};
+}
 
 }  // namespace models
 }  // namespace gatedrccb

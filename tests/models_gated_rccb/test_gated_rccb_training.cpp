@@ -1,0 +1,108 @@
+// GatedRCCBStereo as a training target: one backward of a loss on every output gives every parameter a finite
+// gradient (each Table-3 row); the cpu configuration's forward is bitwise the same for 1 and 2 threads and a rerun.
+#include <doctest/doctest.h>
+
+#include <gatedrccb/core/parallel.hpp>
+
+#include "gated_rccb_fixture.hpp"
+#include "gradcheck.hpp"
+
+using namespace grt;
+using gr::models::BackboneKind;
+using gr::models::Modality;
+
+namespace {
+
+// L1 on every disparity and the depth, plus the albedo/ambient maps and ξ.
+TF loss_on_all(const gr::models::GatedRCCBOutput<float>& o) {
+  TF l = gr::mean(gr::abs(o.depth)) * 1e-3f + gr::sum(o.xi * o.xi);
+  for (auto& d : o.disparities) l = l + gr::mean(gr::abs(d - 2.f));
+  if (o.albedo.defined()) l = l + gr::mean(o.albedo) + gr::mean(o.ambient);
+  return l;
+}
+
+}  // namespace
+
+TEST_CASE("GatedRCCBStereo: one backward reaches every parameter with a finite gradient (each Table-3 row)") {
+  struct Row {
+    const char* name;
+    void (*edit)(GatedRCCBConfig&);
+  };
+  const Row rows[] = {
+      {"full", [](GatedRCCBConfig&) {}},
+      {"no-full-resolution", [](GatedRCCBConfig& c) { c.full_resolution = false; }},
+      {"no-pose-refinement", [](GatedRCCBConfig& c) { c.pose_refinement = false; }},
+      {"no-attention-fusion", [](GatedRCCBConfig& c) { c.attention_fusion = false; }},
+      {"no-mpvit", [](GatedRCCBConfig& c) { c.backbone = BackboneKind::CREStereo; }},
+      {"rccb-gated", [](GatedRCCBConfig& c) { c.modality = Modality::RccbGated; }},
+      {"mono-gated",
+       [](GatedRCCBConfig& c) {
+         c.modality = Modality::MonoGated;
+         c.full_resolution = c.pose_refinement = c.attention_fusion = false;
+       }},
+  };
+  const auto in = random_inputs(2, 12, 20, 2, 21);
+  for (const Row& r : rows) {
+    INFO(std::string(r.name));
+    GatedRCCBConfig c = tiny_config();
+    r.edit(c);
+    gr::Generator gen(3);
+    GatedRCCBStereo<float> m(c, gen);
+    m.train();
+    auto o = m.forward(in);
+    CHECK(int64_t(o.disparities.size()) == m.num_predictions());
+    TF loss = loss_on_all(o);
+    REQUIRE(all_finite(loss));
+    loss.backward();
+    int64_t missing = 0, nonfinite = 0, zero = 0;
+    for (auto& p : m.named_parameters()) {
+      const TF g = p.second.grad();
+      if (!g.defined()) {
+        ++missing;
+        MESSAGE("no gradient: ", p.first);
+        continue;
+      }
+      if (!all_finite(g)) ++nonfinite;
+      if (gr::amax(gr::abs(g)).item() == 0.f) ++zero;
+    }
+    CHECK(missing == 0);
+    CHECK(nonfinite == 0);
+    // At initialisation only PoseNet's convs (weight and bias of each of its 3 layers) get exact zeros: every path
+    // from them passes through its zero-initialised head.
+    CHECK(zero == (c.cross_spectral() && c.pose_refinement ? 6 : 0));
+    MESSAGE(std::string(r.name), ": ", m.named_parameters().size(), " parameter tensors, ", zero,
+            " with an all-zero gradient");
+  }
+}
+
+TEST_CASE("GatedRCCBStereo: the cpu configuration is bitwise the same for 1 and 2 threads and for a rerun") {
+  const auto in = random_inputs(1, 12, 20, 3, 8);
+  auto run = [&](int threads) {
+    const int before = gr::get_num_threads();
+    gr::set_num_threads(threads);
+    gr::Generator gen(5);
+    GatedRCCBConfig c = GatedRCCBConfig::cpu();
+    c.iterations = {1, 3, 3};
+    GatedRCCBStereo<float> m(c, gen);
+    m.train();
+    auto o = m.forward(in);
+    TF loss = loss_on_all(o);
+    loss.backward();
+    std::vector<TF> out = o.disparities;
+    out.push_back(o.albedo);
+    out.push_back(o.xi);
+    for (auto& p : m.named_parameters()) out.push_back(p.second.grad());
+    gr::set_num_threads(before);
+    return out;
+  };
+  const auto a = run(1), b = run(2), c = run(2);
+  REQUIRE(a.size() == b.size());
+  REQUIRE(a.size() == c.size());
+  bool same12 = true, rerun = true;
+  for (size_t i = 0; i < a.size(); ++i) {
+    same12 = same12 && same_bits(a[i], b[i]);
+    rerun = rerun && same_bits(b[i], c[i]);
+  }
+  CHECK(same12);
+  CHECK(rerun);
+}
