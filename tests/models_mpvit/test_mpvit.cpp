@@ -201,13 +201,14 @@ TEST_CASE("MPViT: mpvit_tiny's parameter counts, state_dict names and shapes (bu
     return TF();
   };
   struct Want {
-    const char* name;
+    std::string name;
     double std;
   };
+  const std::string embed = "patch_embed_stages.2.patch_embeds.1.patch_conv.";
   for (const Want& w : {Want{"stem.0.conv.weight", std::sqrt(2.0 / (9 * 32))},
                         Want{"stem.1.conv.weight", std::sqrt(2.0 / (9 * 64))},
-                        Want{"patch_embed_stages.2.patch_embeds.1.patch_conv.dwconv.weight", std::sqrt(2.0 / (9 * 176))},
-                        Want{"patch_embed_stages.2.patch_embeds.1.patch_conv.pwconv.weight", std::sqrt(2.0 / 176)},
+                        Want{embed + "dwconv.weight", std::sqrt(2.0 / (9 * 176))},
+                        Want{embed + "pwconv.weight", std::sqrt(2.0 / 176)},
                         Want{"mhca_stages.2.InvRes.conv1.conv.weight", std::sqrt(2.0 / 176)},
                         Want{"mhca_stages.2.InvRes.dwconv.weight", std::sqrt(2.0 / 9)},
                         Want{"mhca_stages.2.InvRes.conv2.conv.weight", std::sqrt(2.0 / 176)},
@@ -220,10 +221,11 @@ TEST_CASE("MPViT: mpvit_tiny's parameter counts, state_dict names and shapes (bu
     CHECK(std::abs(std_of(v) / w.std - 1) < 0.07);
   }
   for (const char* zero : {"cls_head.cls.bias", "stem.0.bn.bias", "mhca_stages.3.InvRes.norm.bias",
-                           "mhca_stages.3.aggregate.bn.running_mean", "mhca_stages.0.mhca_blks.1.MHCA_layers.0.norm1.bias"})
+                           "mhca_stages.3.aggregate.bn.running_mean",
+                           "mhca_stages.0.mhca_blks.1.MHCA_layers.0.norm1.bias"})
     for (float x : param(zero).to_vector()) REQUIRE(x == 0.0f);
-  for (const char* one : {"stem.1.bn.weight", "mhca_stages.1.InvRes.conv2.bn.weight", "mhca_stages.3.aggregate.bn.running_var",
-                          "mhca_stages.2.mhca_blks.2.MHCA_layers.3.norm2.weight"})
+  for (const char* one : {"stem.1.bn.weight", "mhca_stages.1.InvRes.conv2.bn.weight",
+                          "mhca_stages.3.aggregate.bn.running_var", "mhca_stages.2.mhca_blks.2.MHCA_layers.3.norm2.weight"})
     for (float x : param(one).to_vector()) REQUIRE(x == 1.0f);
 }
 

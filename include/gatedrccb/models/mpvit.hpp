@@ -24,7 +24,7 @@
 // Inputs: N×in_channels×H×W with N, H, W ≥ 1 — any size, as the public code (every 3×3 stride-2 conv with padding 1
 // maps n to ⌈n/2⌉ ≥ 1); the stage outputs are ⌈H/2^k⌉ × ⌈W/2^k⌉ for k = 2..5. A wrong rank, channel count or an
 // empty dimension throws gatedrccb::Error naming "MPViT" and the shape. (BatchNorm in training mode needs more than
-// one value per channel, so training on a batch of 1 needs H, W > 16 for a 1×1 stage-4 map not to occur.)
+// one value per channel, so training on a batch of 1 needs a stage-4 map of 2 pixels or more: H or W > 32.)
 // forward_features(x) returns the four stage outputs; forward(x) the logits (only with the classifier).
 #include <array>
 #include <memory>

@@ -5,7 +5,7 @@
 // mpvit_base (their parameter counts are checked by tests/models_mpvit) and `cpu`, this project's narrow variant for
 // training on a 2-core CPU:
 //   widths 32, 48, 64, 96; layers 1, 1, 2, 1; paths 2, 2, 2, 2; MLP ratio 2; 8 heads (head dims 4, 6, 8, 12):
-//   499,232 parameters without the classifier (704,784 with the public 3-path stages 2-4, 4.3x fewer than tiny).
+//   499,232 parameters without the classifier, 11 % of tiny's backbone (704,784 with the public 3-path stages 2-4).
 // The stem is 3×3 convs in_channels → C1/2 → C1; the stage outputs at strides 4, 8, 16, 32 have the widths
 // [C2, C3, C4, C4] (out_channels()). Drop-path rates rise linearly from 0 to drop_path_rate over the sum(L) blocks
 // (torch.linspace in float32, as the public dpr_generator) and are sliced per stage.
