@@ -58,6 +58,7 @@ void check_tokens(const Tensor<T>& x, int64_t dim, Int2 size, const char* what) 
 template <class T>
 class ConvPosEnc : public nn::Module<T> {
  public:
+  using nn::Module<T>::forward;
   ConvPosEnc(int64_t dim, int64_t k = 3, Generator& gen = default_generator())
       : nn::Module<T>("ConvPosEnc"), dim(dim), k(k) {
     check(dim > 0 && k > 0 && k % 2 == 1, "ConvPosEnc", "dim=", dim, " must be positive and k=", k,
@@ -80,6 +81,7 @@ class ConvPosEnc : public nn::Module<T> {
 template <class T>
 class ConvRelPosEnc : public nn::Module<T> {
  public:
+  using nn::Module<T>::forward;
   // (window, head count) per group, in channel order; the head counts must sum to `heads`.
   using Windows = std::vector<std::pair<int64_t, int64_t>>;
   static Windows default_windows() { return {{3, 2}, {5, 3}, {7, 3}}; }
@@ -135,6 +137,7 @@ class ConvRelPosEnc : public nn::Module<T> {
 template <class T>
 class FactorAttnConvRelPosEnc : public nn::Module<T> {
  public:
+  using nn::Module<T>::forward;
   FactorAttnConvRelPosEnc(int64_t dim, int64_t heads, bool qkv_bias, std::shared_ptr<ConvRelPosEnc<T>> shared_crpe,
                           Generator& gen = default_generator())
       : nn::Module<T>("FactorAttnConvRelPosEnc"), dim(dim), heads(heads) {
@@ -190,6 +193,7 @@ class Mlp : public nn::Module<T> {
 template <class T>
 class MHCABlock : public nn::Module<T> {
  public:
+  using nn::Module<T>::forward;
   MHCABlock(int64_t dim, int64_t heads, int64_t mlp_ratio, double drop_path_rate,
             std::shared_ptr<ConvPosEnc<T>> shared_cpe, std::shared_ptr<ConvRelPosEnc<T>> shared_crpe,
             Generator& gen = default_generator())
