@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
 
 #include <gatedrccb/models/gated_rccb.hpp>
@@ -32,9 +33,10 @@ inline GatedRCCBConfig tiny_config() {
   return c;
 }
 
-inline TF K_tensor(double f, double cx, double cy) {
-  return TF::from_vector({1, 3, 3}, {float(f), 0.f, float(cx), 0.f, float(f), float(cy), 0.f, 0.f, 1.f});
-}
+// The model's constructor and forward are compiled once, in model_instance.cpp (each test file that instantiated
+// them cost ~30 s of CPU at -O1).
+std::unique_ptr<GatedRCCBStereo<float>> make_model(const GatedRCCBConfig& c, uint64_t seed);
+gr::models::GatedRCCBOutput<float> run_model(GatedRCCBStereo<float>& m, const GatedRCCBInputs<float>& in);
 
 // Gated hg×wg (5 channels), RCCB (ratio·hg)×(ratio·wg); values in [0, 1].
 template <class T = float>

@@ -83,18 +83,17 @@ TEST_CASE("GatedRCCBStereo: a right target is the left target of the mirrored, s
   c.modality = gr::models::Modality::StereoGated;
   c.full_resolution = c.pose_refinement = c.attention_fusion = false;
   auto in = random_inputs(1, 12, 20, 2, 9);
-  gr::Generator g1(4), g2(4);
-  GatedRCCBStereo<float> left_model(c, g1);
+  auto left_model = make_model(c, 4);
   c.target = gr::models::Camera::GatedRight;
-  GatedRCCBStereo<float> right_model(c, g2);
-  left_model.eval();
-  right_model.eval();
-  auto o_right = right_model.forward(in);
+  auto right_model = make_model(c, 4);
+  left_model->eval();
+  right_model->eval();
+  auto o_right = run_model(*right_model, in);
   auto m = in;
   m.gated_left = gr::flip(in.gated_right, {3});
   m.gated_right = gr::flip(in.gated_left, {3});
   m.K_gated = gr::models::mirror_intrinsics(in.K_gated, 20);
-  auto o_left = left_model.forward(m);
+  auto o_left = run_model(*left_model, m);
   CHECK(same_bits(o_right.disparities[0], gr::flip(o_left.disparities[0], {3})));
   CHECK(same_bits(o_right.albedo, gr::flip(o_left.albedo, {3})));
 }

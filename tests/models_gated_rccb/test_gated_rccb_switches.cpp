@@ -51,10 +51,10 @@ TEST_CASE("GatedRCCBStereo: every valid switch combination builds and runs (eval
   for (const auto& c : combos) {
     INFO(to_string(c.modality), " ", to_string(c.target), " ", to_string(c.backbone), " fr=", c.full_resolution,
          " pose=", c.pose_refinement, " att=", c.attention_fusion);
-    gr::Generator gen(1);
-    GatedRCCBStereo<float> m(c, gen);
+    auto mp = make_model(c, 1);
+    GatedRCCBStereo<float>& m = *mp;
     m.eval();
-    auto o = m.forward(in);
+    auto o = run_model(m, in);
     const bool gated_target = gr::models::is_gated(c.target);
     const int64_t s = gated_target ? c.scale() : 1;
     const int64_t H = gated_target ? 12 * s : 24, W = gated_target ? 20 * s : 40;
@@ -91,7 +91,7 @@ TEST_CASE("GatedRCCBConfig: a switch that cannot apply to the modality is an err
     std::vector<std::string> f(frags.begin(), frags.end());
     bool thrown = false;
     try {
-      GatedRCCBStereo<float> m(c);
+      make_model(c, 1);
     } catch (const gr::Error& e) {
       thrown = true;
       for (auto& x : f) CHECK_MESSAGE(std::string(e.what()).find(x) != std::string::npos, e.what(), " lacks ", x);
@@ -134,15 +134,15 @@ TEST_CASE("GatedRCCBConfig: a switch that cannot apply to the modality is an err
 }
 
 TEST_CASE("GatedRCCBStereo::forward: missing or inconsistent inputs name the input and its shape") {
-  gr::Generator gen(2);
-  GatedRCCBStereo<float> m(tiny_config(), gen);
+  auto mp = make_model(tiny_config(), 2);
+  GatedRCCBStereo<float>& m = *mp;
   m.eval();
   auto in = random_inputs(1, 12, 20, 2, 5);
   auto expect = [&](GatedRCCBInputs<float> x, std::initializer_list<const char*> frags) {
     std::vector<std::string> f(frags.begin(), frags.end());
     bool thrown = false;
     try {
-      m.forward(x);
+      run_model(m, x);
     } catch (const gr::Error& e) {
       thrown = true;
       for (auto& s : f) CHECK_MESSAGE(std::string(e.what()).find(s) != std::string::npos, e.what(), " lacks ", s);

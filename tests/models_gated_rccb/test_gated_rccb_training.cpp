@@ -46,10 +46,10 @@ TEST_CASE("GatedRCCBStereo: one backward reaches every parameter with a finite g
     INFO(std::string(r.name));
     GatedRCCBConfig c = tiny_config();
     r.edit(c);
-    gr::Generator gen(3);
-    GatedRCCBStereo<float> m(c, gen);
+    auto mp = make_model(c, 3);
+    GatedRCCBStereo<float>& m = *mp;
     m.train();
-    auto o = m.forward(in);
+    auto o = run_model(m, in);
     CHECK(int64_t(o.disparities.size()) == m.num_predictions());
     TF loss = loss_on_all(o);
     REQUIRE(all_finite(loss));
@@ -80,12 +80,11 @@ TEST_CASE("GatedRCCBStereo: the cpu configuration is bitwise the same for 1 and 
   auto run = [&](int threads) {
     const int before = gr::get_num_threads();
     gr::set_num_threads(threads);
-    gr::Generator gen(5);
-    GatedRCCBConfig c = GatedRCCBConfig::cpu();
-    c.iterations = {1, 3, 3};
-    GatedRCCBStereo<float> m(c, gen);
+    // The preset as it is (its 1/4 level reaches the secondary modality at iterations 2 and 3).
+    auto mp = make_model(GatedRCCBConfig::cpu(), 5);
+    GatedRCCBStereo<float>& m = *mp;
     m.train();
-    auto o = m.forward(in);
+    auto o = run_model(m, in);
     TF loss = loss_on_all(o);
     loss.backward();
     std::vector<TF> out = o.disparities;
