@@ -398,9 +398,10 @@ TEST_CASE("presets: the JSON is stable (spot checks) and each Table 3 row change
       {"stereo-rccb", {G + "modality", G + "full_resolution", G + "pose_refinement", G + "attention_fusion",
                        "losses.cs_training", G + "target", G + "albedo_head", "losses.c2"}},
   };
-  for (const auto& [name, keys] : rows) {
+  for (const auto& row : rows) {
+    const std::string& name = row.first;  // not a structured binding: CAPTURE's lambda cannot capture one in C++17
     CAPTURE(name);
-    CHECK(differing_keys(paper, io::to_json(io::run_config_preset(name))) == keys);
+    CHECK(differing_keys(paper, io::to_json(io::run_config_preset(name))) == row.second);
   }
   const json mono = io::to_json(io::run_config_preset("mono-gated"));
   CHECK(mono["model"]["gated_rccb"]["modality"] == "mono-gated");
