@@ -1,4 +1,4 @@
-// `gatedrccb config`: the run configuration (io/run_config.hpp, docs/CONFIG.md).
+// `gatedrccb config`: the run configuration (train/run_config.hpp, docs/CONFIG.md).
 //   gatedrccb config --preset NAME              the preset's complete JSON on standard output, nothing else
 //   gatedrccb config --preset NAME --out FILE   the same, written to FILE (temporary name + rename)
 //   gatedrccb config --check FILE               "ok", or the error on standard error and exit status 1
@@ -30,7 +30,7 @@ int run_config(const ConfigOptions& o) {
     return 0;
   }
   if (!o.out.empty()) {
-    gr::io::save_run_config(o.out, gr::io::run_config_preset(o.preset));
+    gr::train::save_run_config(o.out, gr::train::run_config_preset(o.preset));
     return 0;
   }
   const std::string text = cfg::preset_json(o.preset);

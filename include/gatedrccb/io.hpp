@@ -7,6 +7,4 @@
 #include "io/npy.hpp"
 #include "io/npz.hpp"
 #include "io/pfm.hpp"
-#include "io/run_config.hpp"
-#include "io/run_config_presets.hpp"
 #include "io/safetensors.hpp"

@@ -13,16 +13,17 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <gatedrccb/io/run_config.hpp>
-#include <gatedrccb/io/run_config_presets.hpp>
+#include <gatedrccb/train/run_config.hpp>
+#include <gatedrccb/train/run_config_presets.hpp>
 
 #include "../../examples/gatedrccb/config_cmd.hpp"
 #include "../io_files/io_test_util.hpp"
-#include "../io_run_config/run_config_test_util.hpp"
+#include "../train_run_config/run_config_test_util.hpp"
 #include "gradcheck.hpp"
 
 namespace fs = std::filesystem;
 namespace io = gatedrccb::io;
+namespace train = gatedrccb::train;
 namespace cfg = gatedrccb_cli::config;
 using nlohmann::json;
 
@@ -63,19 +64,19 @@ Run run(const std::string& cli, const std::string& args) {
 
 TEST_CASE("config: the help text lists every preset with its description") {
   const std::string h = cfg::presets_help();
-  for (const auto& n : io::run_config_presets()) {
+  for (const auto& n : train::run_config_presets()) {
     CAPTURE(n);
     CHECK(h.find("  " + n + " ") != std::string::npos);
-    CHECK(h.find(io::run_config_preset_description(n)) != std::string::npos);
+    CHECK(h.find(train::run_config_preset_description(n)) != std::string::npos);
   }
 }
 
 TEST_CASE("config: a preset's text is its complete JSON, 2-space indented, and loads back") {
-  for (const auto& n : io::run_config_presets()) {
+  for (const auto& n : train::run_config_presets()) {
     CAPTURE(n);
     const std::string t = cfg::preset_json(n);
-    CHECK(t == io::to_json(io::run_config_preset(n)).dump(2) + "\n");
-    rctest::check_same(io::run_config_from_json(json::parse(t), "stdout"), io::run_config_preset(n));
+    CHECK(t == train::to_json(train::run_config_preset(n)).dump(2) + "\n");
+    rctest::check_same(train::run_config_from_json(json::parse(t), "stdout"), train::run_config_preset(n));
   }
   CHECK(cfg::preset_json("cpu").rfind("{\n  \"data\": {\n    \"augment\": {\n      \"", 0) == 0);
   CHECK_GR_ERROR(cfg::preset_json("gpu"), "unknown preset 'gpu'");
@@ -97,7 +98,7 @@ TEST_CASE("gatedrccb config: the program") {
   CHECK(r.status == 0);
   CHECK(r.err.empty());
   const json j = json::parse(r.out);  // stdout holds the JSON and nothing else
-  rctest::check_same(io::run_config_from_json(j, "stdout"), io::run_config_preset("cpu"));
+  rctest::check_same(train::run_config_from_json(j, "stdout"), train::run_config_preset("cpu"));
   CHECK(r.out == cfg::preset_json("cpu"));
 
   r = run(cli, "config --preset crestereo");
@@ -106,10 +107,10 @@ TEST_CASE("gatedrccb config: the program") {
 
   r = run(cli, "config --help");
   CHECK(r.status == 0);
-  for (const auto& n : io::run_config_presets()) {
+  for (const auto& n : train::run_config_presets()) {
     CAPTURE(n);
     CHECK(r.out.find("  " + n + " ") != std::string::npos);
-    CHECK(r.out.find(io::run_config_preset_description(n)) != std::string::npos);
+    CHECK(r.out.find(train::run_config_preset_description(n)) != std::string::npos);
   }
 
   r = run(cli, "config --preset no-such-preset");

@@ -1,14 +1,15 @@
 #pragma once
-// Field-by-field equality of run configurations (io/run_config.hpp), shared by the io_run_config and cli_config
+// Field-by-field equality of run configurations (train/run_config.hpp), shared by the train_run_config and cli_config
 // suites. Every field of RunConfig and of both model configs is listed: a field added to a struct but not here is
-// not compared, so add it here as well as to io/run_config.hpp's visit_fields.
+// not compared, so add it here as well as to train/run_config.hpp's visit_fields.
 #include <doctest/doctest.h>
 
-#include <gatedrccb/io/run_config.hpp>
+#include <gatedrccb/train/run_config.hpp>
 
 namespace rctest {
 
 namespace io = gatedrccb::io;
+namespace train = gatedrccb::train;
 namespace models = gatedrccb::models;
 
 inline bool same_windows(const std::vector<gatedrccb::CorrelationWindow>& a,
@@ -61,9 +62,9 @@ inline void check_same_crestereo(const models::CREStereoConfig& a, const models:
 }
 
 // The model section compares the chosen model only (the other is neither written nor read).
-inline void check_same(const io::RunConfig& a, const io::RunConfig& b) {
+inline void check_same(const train::RunConfig& a, const train::RunConfig& b) {
   REQUIRE(a.model.name == b.model.name);
-  if (a.model.name == io::ModelKind::GatedRCCB) {
+  if (a.model.name == train::ModelKind::GatedRCCB) {
     check_same_gated(a.model.gated_rccb, b.model.gated_rccb);
   } else {
     check_same_crestereo(a.model.crestereo, b.model.crestereo);

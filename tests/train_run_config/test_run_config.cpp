@@ -1,4 +1,4 @@
-// io/run_config.hpp and io/run_config_presets.hpp: the run configuration as JSON. Round trips (every preset, and a
+// train/run_config.hpp and train/run_config_presets.hpp: the run configuration as JSON. Round trips (every preset, and a
 // configuration with every field away from its default), the strict reader's errors (unknown keys with their JSON
 // path and a did-you-mean, wrong types, invalid values, the model's own validate()), files (missing, truncated,
 // atomic saving), the presets' content and the crop rule.
@@ -12,25 +12,26 @@
 #include <sys/resource.h>
 #include <vector>
 
-#include <gatedrccb/io/run_config.hpp>
-#include <gatedrccb/io/run_config_presets.hpp>
+#include <gatedrccb/train/run_config.hpp>
+#include <gatedrccb/train/run_config_presets.hpp>
 
 #include "../io_files/io_test_util.hpp"
 #include "gradcheck.hpp"
 #include "run_config_test_util.hpp"
 
 namespace io = gatedrccb::io;
+namespace train = gatedrccb::train;
 namespace models = gatedrccb::models;
 using nlohmann::json;
 using rctest::check_same;
 
 namespace {
 
-io::RunConfig from(const json& j) { return io::run_config_from_json(j, "cfg.json"); }
+train::RunConfig from(const json& j) { return train::run_config_from_json(j, "cfg.json"); }
 
 // The cpu preset's JSON with one value replaced (a JSON pointer such as "/data/batch").
 json with(const std::string& pointer, const json& value) {
-  json j = io::to_json(io::RunConfig{});
+  json j = train::to_json(train::RunConfig{});
   j[json::json_pointer(pointer)] = value;
   return j;
 }
@@ -61,8 +62,8 @@ std::vector<std::string> files_in(const std::string& dir) {
 }
 
 // A Gated-RCCB configuration with every field away from its default (and still valid).
-io::RunConfig every_field_changed() {
-  io::RunConfig c;
+train::RunConfig every_field_changed() {
+  train::RunConfig c;
   auto& g = c.model.gated_rccb;
   g.modality = models::Modality::RccbGated;
   g.full_resolution = false;
@@ -98,8 +99,8 @@ io::RunConfig every_field_changed() {
   c.data.num_workers = 0;
   c.data.prefetch = 5;
   c.data.augment = {true, false, true, true, true};
-  c.losses = {0.3, 0, 2.5, 0.85, 0.7, 192, false, io::LidarKind::Sparse};
-  c.optimizer.name = io::OptimizerKind::SGD;
+  c.losses = {0.3, 0, 2.5, 0.85, 0.7, 192, false, train::LidarKind::Sparse};
+  c.optimizer.name = train::OptimizerKind::SGD;
   c.optimizer.lr = 1.0 / 3.0;  // not a short decimal: the text must round-trip the double exactly
   c.optimizer.weight_decay = 2e-5;
   c.optimizer.betas = {0.8, 0.95};
@@ -107,7 +108,7 @@ io::RunConfig every_field_changed() {
   c.optimizer.momentum = 0.5;
   c.optimizer.grad_clip = 0;
   c.optimizer.grad_accum_steps = 4;
-  c.schedule = {io::ScheduleKind::Piecewise, 777, 7, 500, 0.1};
+  c.schedule = {train::ScheduleKind::Piecewise, 777, 7, 500, 0.1};
   c.intervals = {0, 33, 0};
   c.seed = 18446744073709551615ull;
   return c;
@@ -116,56 +117,56 @@ io::RunConfig every_field_changed() {
 }  // namespace
 
 TEST_CASE("run_config: every preset validates and round-trips through JSON and its text") {
-  const auto names = io::run_config_presets();
+  const auto names = train::run_config_presets();
   REQUIRE(names.size() == 12);
   for (const auto& n : names) {
     CAPTURE(n);
-    const io::RunConfig c = io::run_config_preset(n);
+    const train::RunConfig c = train::run_config_preset(n);
     CHECK_NOTHROW(c.validate());
-    if (c.model.name == io::ModelKind::GatedRCCB)
+    if (c.model.name == train::ModelKind::GatedRCCB)
       CHECK_NOTHROW(c.model.gated_rccb.validate());
     else
       CHECK_NOTHROW(c.model.crestereo.validate());
-    const json j = io::to_json(c);
-    const io::RunConfig back = from(j);
+    const json j = train::to_json(c);
+    const train::RunConfig back = from(j);
     check_same(c, back);
-    CHECK(io::to_json(back) == j);
-    const io::RunConfig text = from(json::parse(j.dump(2)));
+    CHECK(train::to_json(back) == j);
+    const train::RunConfig text = from(json::parse(j.dump(2)));
     check_same(c, text);
-    CHECK(!io::run_config_preset_description(n).empty());
+    CHECK(!train::run_config_preset_description(n).empty());
   }
 }
 
 TEST_CASE("run_config: a configuration with every field changed round-trips (each key is read back)") {
-  const io::RunConfig c = every_field_changed();
+  const train::RunConfig c = every_field_changed();
   REQUIRE_NOTHROW(c.validate());
-  const json j = io::to_json(c);
+  const json j = train::to_json(c);
   check_same(c, from(json::parse(j.dump())));
-  CHECK(io::to_json(from(j)) == j);
+  CHECK(train::to_json(from(j)) == j);
 
-  io::RunConfig s;  // and CREStereo's section
-  s.model.name = io::ModelKind::CREStereo;
+  train::RunConfig s;  // and CREStereo's section
+  s.model.name = train::ModelKind::CREStereo;
   s.model.crestereo = {16, {8, 16, 24}, 48, 2, {{3, 3, 2}}, 0.75, 3, 3};
   s.model.iters = 7;
   s.losses.c1 = s.losses.c2 = 0;
   s.losses.cs_training = false;
   REQUIRE_NOTHROW(s.validate());
-  const json js = io::to_json(s);
+  const json js = train::to_json(s);
   CHECK(js["model"].size() == 3);  // name, crestereo, iters: no gated_rccb section
   check_same(s, from(json::parse(js.dump())));
 }
 
 TEST_CASE("run_config: missing keys take the defaults (RunConfig{} is the cpu preset)") {
-  check_same(from(json::object()), io::RunConfig{});
-  check_same(io::run_config_preset("cpu"), io::RunConfig{});
-  const io::RunConfig c = from(json::parse(R"({"data": {"batch": 2}, "model": {"gated_rccb": {"groups": 8}}})"));
+  check_same(from(json::object()), train::RunConfig{});
+  check_same(train::run_config_preset("cpu"), train::RunConfig{});
+  const train::RunConfig c = from(json::parse(R"({"data": {"batch": 2}, "model": {"gated_rccb": {"groups": 8}}})"));
   CHECK(c.data.batch == 2);
   CHECK(c.model.gated_rccb.groups == 8);
   CHECK(c.model.gated_rccb.feature_channels == 64);
   CHECK(c.data.crop == std::array<int64_t, 2>{64, 128});
   CHECK(c.optimizer.lr == 4e-4);
   // A crestereo model without its section: CREStereoConfig::cpu_small() and I = 10.
-  const io::RunConfig s = from(json::parse(
+  const train::RunConfig s = from(json::parse(
       R"({"model": {"name": "crestereo"}, "losses": {"c1": 0, "c2": 0, "cs_training": false}})"));
   rctest::check_same_crestereo(s.model.crestereo, models::CREStereoConfig::cpu_small());
   CHECK(s.model.iters == 10);
@@ -180,14 +181,14 @@ TEST_CASE("run_config: unknown keys are errors naming their JSON path, with a di
                  "name, lr, weight_decay");
   CHECK_GR_ERROR(from(with("/xyzzy", 1)), "cfg.json: xyzzy: unknown key (expected one of version, model, data");
   CHECK_GR_ERROR(from(with("/model/kind", "crestereo")), "model.kind: unknown key");
-  json j = io::to_json(io::run_config_preset("crestereo"));
+  json j = train::to_json(train::run_config_preset("crestereo"));
   j["model"]["crestereo"]["stem_channel"] = 3;
   CHECK_GR_ERROR(from(j), "model.crestereo.stem_channel: unknown key (did you mean stem_channels?)");
   // The other model's section, and crestereo's iters under gated-rccb.
   CHECK_GR_ERROR(from(with("/model/crestereo", json::object())),
                  "model.crestereo: this section is for model crestereo, but model.name is gated-rccb");
   CHECK_GR_ERROR(from(with("/model/iters", 10)), "model.iters: model crestereo only");
-  j = io::to_json(io::run_config_preset("crestereo"));
+  j = train::to_json(train::run_config_preset("crestereo"));
   j["model"]["gated_rccb"] = json::object();
   CHECK_GR_ERROR(from(j), "model.gated_rccb: this section is for model gated-rccb");
 }
@@ -229,7 +230,7 @@ TEST_CASE("run_config: invalid values are errors naming the path; the model's va
   json j = with("/model/gated_rccb/modality", "mono-gated");
   CHECK_GR_ERROR(from(j), "run_config: cfg.json: model.gated_rccb: GatedRCCBConfig: full_resolution needs the RCCB");
   CHECK_GR_ERROR(from(with("/model/gated_rccb/groups", 5)), "model.gated_rccb: GatedRCCBConfig: groups=5 must divide");
-  j = io::to_json(io::run_config_preset("crestereo"));
+  j = train::to_json(train::run_config_preset("crestereo"));
   j["model"]["crestereo"]["coarse_divisor"] = 0;
   CHECK_GR_ERROR(from(j), "model.crestereo: CREStereoConfig: coarse_divisor must be positive");
   j["model"]["crestereo"]["coarse_divisor"] = 2;
@@ -243,23 +244,23 @@ TEST_CASE("run_config: invalid values are errors naming the path; the model's va
   CHECK_GR_ERROR(from(with("/losses/c2", -1)), "losses.c2: must be >= 0");
   j = with("/losses", json::parse(R"({"c1": 0, "c2": 0, "c3": 0})"));
   CHECK_GR_ERROR(from(j), "losses: c1, c2 and c3 are all 0");
-  j = io::to_json(io::run_config_preset("stereo-gated"));
+  j = train::to_json(train::run_config_preset("stereo-gated"));
   j["losses"]["cs_training"] = true;
   CHECK_GR_ERROR(from(j), "losses.cs_training: the cross-spectral training", "modality stereo-gated");
-  j = io::to_json(io::run_config_preset("mono-gated"));
+  j = train::to_json(train::run_config_preset("mono-gated"));
   j["losses"]["c1"] = 1;
   CHECK_GR_ERROR(from(j), "losses.c1: the reprojection loss needs a second view", "mono-gated");
-  j = io::to_json(io::run_config_preset("stereo-rccb"));
+  j = train::to_json(train::run_config_preset("stereo-rccb"));
   j["losses"]["c2"] = 1;
   CHECK_GR_ERROR(from(j), "losses.c2: the gated reconstruction loss reads the albedo head");
-  j = io::to_json(io::run_config_preset("crestereo"));
+  j = train::to_json(train::run_config_preset("crestereo"));
   j["losses"]["c1"] = 1;
   CHECK_GR_ERROR(from(j), "losses: model crestereo trains on its L1 sequence loss alone");
   CHECK_GR_ERROR(from(with("/optimizer/lr", 0)), "optimizer.lr: must be positive");
   CHECK_GR_ERROR(from(with("/optimizer/betas", json::parse("[0.9, 1.0]"))), "optimizer.betas: [0.9, 1] must lie in [0, 1)");
   CHECK_GR_ERROR(from(with("/optimizer/grad_accum_steps", 0)), "optimizer.grad_accum_steps: must be >= 1");
   CHECK_GR_ERROR(from(with("/schedule/warmup", 0)), "schedule.warmup: onecycle needs 1 <= warmup < steps = 2000");
-  j = io::to_json(io::run_config_preset("crestereo"));
+  j = train::to_json(train::run_config_preset("crestereo"));
   j["schedule"]["decay_from"] = 10;
   CHECK_GR_ERROR(from(j), "schedule.decay_from: must be in [warmup = 40, steps = 2000], got 10");
   CHECK_GR_ERROR(from(with("/intervals/validate", -1)), "intervals.validate: must be >= 0");
@@ -267,28 +268,28 @@ TEST_CASE("run_config: invalid values are errors naming the path; the model's va
 
 TEST_CASE("run_config: a missing, truncated, empty or non-JSON file is a gatedrccb::Error naming the file") {
   const std::string missing = iotest::tmp_path("no_such_config.json");
-  CHECK_GR_ERROR(io::load_run_config(missing), "load_run_config", missing, "cannot open");
+  CHECK_GR_ERROR(train::load_run_config(missing), "load_run_config", missing, "cannot open");
   const std::string good = iotest::tmp_path("good.json");
-  io::save_run_config(good, io::run_config_preset("paper"));
+  train::save_run_config(good, train::run_config_preset("paper"));
   const std::string text = iotest::read_bytes(good);
   REQUIRE(text.size() > 100);
-  check_same(io::load_run_config(good), io::run_config_preset("paper"));
+  check_same(train::load_run_config(good), train::run_config_preset("paper"));
   const std::string trunc = iotest::tmp_path("truncated.json");
   for (size_t n : {size_t(0), size_t(1), text.size() / 2, text.size() - 3}) {
     CAPTURE(n);
     iotest::write_bytes(trunc, text.substr(0, n));
-    CHECK_GR_ERROR(io::load_run_config(trunc), "load_run_config", trunc, "not valid JSON");
+    CHECK_GR_ERROR(train::load_run_config(trunc), "load_run_config", trunc, "not valid JSON");
   }
   iotest::write_bytes(trunc, std::string("\x00\xff\x93NUMPY", 8));
-  CHECK_GR_ERROR(io::load_run_config(trunc), "load_run_config", trunc, "not valid JSON");
+  CHECK_GR_ERROR(train::load_run_config(trunc), "load_run_config", trunc, "not valid JSON");
   iotest::write_bytes(trunc, std::string(100, '[') + std::string(100, ']'));
-  CHECK_GR_ERROR(io::load_run_config(trunc), "load_run_config", trunc, "nested deeper");
+  CHECK_GR_ERROR(train::load_run_config(trunc), "load_run_config", trunc, "nested deeper");
   // Valid JSON, bad content: the message names the file and the key.
   iotest::write_bytes(trunc, R"({"data": {"bacth": 2}})");
-  CHECK_GR_ERROR(io::load_run_config(trunc), "run_config: " + trunc + ": data.bacth: unknown key (did you mean batch?)");
+  CHECK_GR_ERROR(train::load_run_config(trunc), "run_config: " + trunc + ": data.bacth: unknown key (did you mean batch?)");
   const std::string dir = iotest::tmp_path("a_folder.json");
   std::filesystem::create_directories(dir);
-  CHECK_GR_ERROR(io::load_run_config(dir), "load_run_config", dir);
+  CHECK_GR_ERROR(train::load_run_config(dir), "load_run_config", dir);
 }
 
 TEST_CASE("save_run_config: temporary file + rename; a failed or refused write leaves the old file") {
@@ -296,16 +297,16 @@ TEST_CASE("save_run_config: temporary file + rename; a failed or refused write l
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
   const std::string path = d + "/run.json";
-  io::save_run_config(path, io::run_config_preset("cpu"));
-  io::save_run_config(path, io::run_config_preset("paper"));  // replaces
+  train::save_run_config(path, train::run_config_preset("cpu"));
+  train::save_run_config(path, train::run_config_preset("paper"));  // replaces
   CHECK(files_in(d) == std::vector<std::string>{"run.json"});
   const std::string before = iotest::read_bytes(path);
-  CHECK(before == io::to_json(io::run_config_preset("paper")).dump(2) + "\n");
+  CHECK(before == train::to_json(train::run_config_preset("paper")).dump(2) + "\n");
 
   // An invalid configuration is refused before anything is written.
-  io::RunConfig bad = io::run_config_preset("cpu");
+  train::RunConfig bad = train::run_config_preset("cpu");
   bad.data.batch = 0;
-  CHECK_GR_ERROR(io::save_run_config(path, bad), "run_config: " + path + ": data.batch");
+  CHECK_GR_ERROR(train::save_run_config(path, bad), "run_config: " + path + ": data.batch");
   CHECK(iotest::read_bytes(path) == before);
   CHECK(files_in(d) == std::vector<std::string>{"run.json"});
 
@@ -320,7 +321,7 @@ TEST_CASE("save_run_config: temporary file + rename; a failed or refused write l
   bool threw = false;
   std::string msg;
   try {
-    io::save_run_config(path, io::run_config_preset("cpu"));
+    train::save_run_config(path, train::run_config_preset("cpu"));
   } catch (const gatedrccb::Error& e) {
     threw = true;
     msg = e.what();
@@ -336,12 +337,12 @@ TEST_CASE("save_run_config: temporary file + rename; a failed or refused write l
   // A rename that fails (a folder in the way): no temporary file is left either.
   const std::string folder = d + "/folder.json";
   std::filesystem::create_directories(folder + "/x");
-  CHECK_GR_ERROR(io::save_run_config(folder, io::run_config_preset("cpu")), "save_run_config", folder, "rename");
+  CHECK_GR_ERROR(train::save_run_config(folder, train::run_config_preset("cpu")), "save_run_config", folder, "rename");
   CHECK(files_in(d).size() == 2);
 }
 
 TEST_CASE("presets: the JSON is stable (spot checks) and each Table 3 row changes only its switches") {
-  const json cpu = io::to_json(io::run_config_preset("cpu"));
+  const json cpu = train::to_json(train::run_config_preset("cpu"));
   CHECK(cpu["version"] == 1);
   CHECK(cpu["model"]["name"] == "gated-rccb");
   CHECK(cpu["model"]["gated_rccb"]["modality"] == "stereo-rccb-gated");
@@ -361,14 +362,14 @@ TEST_CASE("presets: the JSON is stable (spot checks) and each Table 3 row change
   CHECK(cpu["seed"] == 1);
   CHECK(cpu["model"].size() == 2);
 
-  const json paper = io::to_json(io::run_config_preset("paper"));
+  const json paper = train::to_json(train::run_config_preset("paper"));
   CHECK(paper["model"]["gated_rccb"]["mpvit"] == "small");
   CHECK(paper["model"]["gated_rccb"]["feature_channels"] == 256);
   CHECK(paper["model"]["gated_rccb"]["iterations"] == json::parse("[5, 5, 10]"));
   CHECK(paper["model"]["gated_rccb"]["backbone"] == "mpvit");
   CHECK(paper["losses"]["cs_training"] == true);
 
-  const json cre = io::to_json(io::run_config_preset("crestereo"));
+  const json cre = train::to_json(train::run_config_preset("crestereo"));
   CHECK(cre["model"]["name"] == "crestereo");
   CHECK(cre["model"]["iters"] == 10);
   CHECK(cre["model"]["crestereo"]["feature_channels"] == 128);
@@ -401,42 +402,42 @@ TEST_CASE("presets: the JSON is stable (spot checks) and each Table 3 row change
   for (const auto& row : rows) {
     const std::string& name = row.first;  // not a structured binding: CAPTURE's lambda cannot capture one in C++17
     CAPTURE(name);
-    CHECK(differing_keys(paper, io::to_json(io::run_config_preset(name))) == row.second);
+    CHECK(differing_keys(paper, train::to_json(train::run_config_preset(name))) == row.second);
   }
-  const json mono = io::to_json(io::run_config_preset("mono-gated"));
+  const json mono = train::to_json(train::run_config_preset("mono-gated"));
   CHECK(mono["model"]["gated_rccb"]["modality"] == "mono-gated");
   CHECK(mono["model"]["gated_rccb"]["full_resolution"] == false);
-  CHECK(io::to_json(io::run_config_preset("no-mpvit"))["model"]["gated_rccb"]["backbone"] == "crestereo");
-  CHECK(io::to_json(io::run_config_preset("stereo-rccb"))["model"]["gated_rccb"]["target"] == "rccb-left");
-  CHECK(io::to_json(io::run_config_preset("no-cs-training"))["losses"]["lidar"] == "sparse");
+  CHECK(train::to_json(train::run_config_preset("no-mpvit"))["model"]["gated_rccb"]["backbone"] == "crestereo");
+  CHECK(train::to_json(train::run_config_preset("stereo-rccb"))["model"]["gated_rccb"]["target"] == "rccb-left");
+  CHECK(train::to_json(train::run_config_preset("no-cs-training"))["losses"]["lidar"] == "sparse");
 }
 
 TEST_CASE("presets: an unknown name is an error listing the presets") {
-  CHECK_GR_ERROR(io::run_config_preset("papr"), "run_config_preset: unknown preset 'papr' (presets: cpu, paper, crestereo, ",
+  CHECK_GR_ERROR(train::run_config_preset("papr"), "run_config_preset: unknown preset 'papr' (presets: cpu, paper, crestereo, ",
                  "no-full-resolution", "stereo-rccb)");
-  CHECK_GR_ERROR(io::run_config_preset_description(""), "unknown preset ''");
+  CHECK_GR_ERROR(train::run_config_preset_description(""), "unknown preset ''");
 }
 
 TEST_CASE("crop_plan: the crop is clamped to the frame and padded up to a multiple of 32") {
-  io::RunConfig c = io::run_config_preset("paper");  // crop 128 x 256
-  io::CropPlan p = io::crop_plan(c, 720, 1280);
+  train::RunConfig c = train::run_config_preset("paper");  // crop 128 x 256
+  train::CropPlan p = train::crop_plan(c, 720, 1280);
   CHECK(p.crop_h == 128);
   CHECK(p.crop_w == 256);
   CHECK(p.input_h == 128);
   CHECK(p.input_w == 256);
-  p = io::crop_plan(c, 100, 250);
+  p = train::crop_plan(c, 100, 250);
   CHECK(p.crop_h == 100);
   CHECK(p.crop_w == 250);
   CHECK(p.input_h == 128);
   CHECK(p.input_w == 256);
-  p = io::crop_plan(c, 64, 1000);
+  p = train::crop_plan(c, 64, 1000);
   CHECK(p.crop_h == 64);
   CHECK(p.input_h == 64);
-  CHECK_GR_ERROR(io::crop_plan(c, 0, 10), "crop_plan", "non-empty");
+  CHECK_GR_ERROR(train::crop_plan(c, 0, 10), "crop_plan", "non-empty");
 }
 
 TEST_CASE("run_config: edit distance of the did-you-mean") {
-  using io::detail::edit_distance;
+  using train::detail::edit_distance;
   CHECK(edit_distance("modalty", "modality") == 1);
   CHECK(edit_distance("", "abc") == 3);
   CHECK(edit_distance("kitten", "sitting") == 3);

@@ -12,7 +12,7 @@
 #include "../core/error.hpp"
 #include "run_config.hpp"
 
-namespace gatedrccb::io {
+namespace gatedrccb::train {
 
 namespace detail {
 
@@ -173,4 +173,4 @@ inline std::string run_config_preset_description(const std::string& name) {
   return detail::find_run_preset(name).description;
 }
 
-}  // namespace gatedrccb::io
+}  // namespace gatedrccb::train

@@ -1,6 +1,6 @@
 #pragma once
-// io::RunConfig: everything a training run reads, as one JSON file (docs/CONFIG.md lists every key, its default
-// and meaning; io/run_config_presets.hpp has the named presets, `gatedrccb config` prints them).
+// train::RunConfig: everything a training run reads, as one JSON file (docs/CONFIG.md lists every key, its default
+// and meaning; train/run_config_presets.hpp has the named presets, `gatedrccb config` prints them).
 //
 //   { "version": 1,
 //     "model": { "name": "gated-rccb", "gated_rccb": { every models::GatedRCCBConfig field } }
@@ -27,8 +27,8 @@
 // region is padded at the bottom and right up to the next multiple of 32 by edge replication; the padded pixels
 // are excluded from every loss (their masks are zero).
 //
-// Layering: this file is io's one dependency on models/ (the config structs, not the networks), so that the file
-// format of a run lives beside the other file formats.
+// Layering: train/ (docs/ARCHITECTURE.md), because it reads the models' config structs; the JSON and file helpers
+// come from io/.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -43,10 +43,10 @@
 #include "../core/error.hpp"
 #include "../models/crestereo_config.hpp"
 #include "../models/gated_rccb_config.hpp"
-#include "atomic_file.hpp"
-#include "calibration.hpp"
+#include "../io/atomic_file.hpp"
+#include "../io/calibration.hpp"
 
-namespace gatedrccb::io {
+namespace gatedrccb::train {
 
 // ---- the enums of the run (the models' own enums keep their to_string / parse_* in models/) ---------------------
 enum class ModelKind { GatedRCCB, CREStereo };
@@ -243,7 +243,7 @@ inline nlohmann::json rc_to(const std::vector<CorrelationWindow>& v) {
 inline nlohmann::json rc_to(nn::AttentionNorm n) { return models::to_string(n); }  // lives in models::, not nn::
 template <class E, class = std::enable_if_t<std::is_enum_v<E>>>
 nlohmann::json rc_to(E e) {
-  return to_string(e);  // models:: or io:: to_string, by argument-dependent lookup
+  return to_string(e);  // models:: or train:: to_string, by argument-dependent lookup
 }
 
 struct RcIn {
@@ -667,14 +667,14 @@ inline RunConfig run_config_from_json(const nlohmann::json& j, const std::string
 // Reads and checks a run configuration file; every error names the file ("load_run_config: <path>: ..." for an
 // unreadable or malformed file, "run_config: <path>: <json path>: ..." for its content).
 inline RunConfig load_run_config(const std::string& path) {
-  return run_config_from_json(load_json(path, "load_run_config"), path);
+  return run_config_from_json(io::load_json(path, "load_run_config"), path);
 }
 
 // Checks `cfg` (an invalid one is never written), then writes its JSON (2-space indent) to a temporary file next to
 // `path` and renames it over `path`: an existing file is replaced whole or not at all.
 inline void save_run_config(const std::string& path, const RunConfig& cfg) {
   cfg.validate(path);
-  save_json(path, to_json(cfg), "save_run_config");
+  io::save_json(path, to_json(cfg), "save_run_config");
 }
 
-}  // namespace gatedrccb::io
+}  // namespace gatedrccb::train
