@@ -178,7 +178,6 @@ class GatedRCCBStereo : public nn::Module<T> {
     const int64_t pools[3] = {4, 2, 1};
     for (int L = 0; L < 3; ++L) {
       const int64_t pf = pools[L], n = config.iterations[size_t(L)];
-      const std::string lname = L == 0 ? "1/16" : L == 1 ? "1/8" : "1/4";
       auto pool = [&](const Tensor<T>& x) { return pf == 1 ? x : avg_pool2d(x, pf); };
       Tensor<T> tl = pool(ft_l), tr = ft_r.defined() ? pool(ft_r) : Tensor<T>();
       Tensor<T> ctx0 = tl;  // the level's target features (context without CSM)
