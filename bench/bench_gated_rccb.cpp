@@ -14,17 +14,22 @@
 // the gated resolution, 0.2 m beside the gated camera). Parameter gradients are cleared before each run.
 //
 //   bench_gated_rccb --case NAME [--threads T] [--repeats R] [--warmup W] [--profile] [--mem-limit-gib G]
-//                    [--rss-every S]
+//                    [--rss-every S] [--iters A,B,C]
 // prints one line
 //   RESULT case=NAME threads=T median_s=... min_s=... repeats=R warmup=W peak_rss_MiB=... model_rss_MiB=...
-//          params=... times=t1,t2,...
+//          params=... times=t1,t2,... cpu_median_s=... cpu_times=c1,c2,...
 // peak_rss_MiB is getrusage's ru_maxrss at the end (the whole process: program, weights, inputs, every run);
-// model_rss_MiB the RSS after the model and the inputs were built, before the first run. --repeats 0 with --profile
+// model_rss_MiB the RSS after the model and the inputs were built, before the first run; cpu_*: the process CPU
+// time (user + system over all threads) of each timed run, which on the shared machine says more than wall time
+// (a parallel region waits for its slowest thread, and another job's process can hold a core for a time slice). --repeats 0 with --profile
 // runs only the profiled run. --profile prints the per-op table (core/profiler.hpp: self and total time per op,
 // backward node and model scope) of one more run after the timed ones, and its wall time as "PROFILED ... s".
 // --mem-limit-gib sets RLIMIT_AS so that a case too large for the machine fails on its own allocation (a line
 // "FAILED ... peak_rss_MiB=...") instead of pushing the shared machine into the OOM killer; --rss-every S prints
 // "RSS t=... rss_MiB=... peak_MiB=..." to stderr every S seconds (the memory growth of a long or failing case).
+// --iters A,B,C replaces the preset's iterations at 1/16, 1/8, 1/4 (the RESULT line then names them, iters=A,B,C):
+// an eval forward builds no graph, so its peak RSS does not grow with the iterations, and 1,1,1 measures the peak of
+// a size whose full forward would run too long (every level, the CSM and PCW still run once).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -103,6 +108,8 @@ int64_t count_params(gr::nn::Module<float>& m) {
 }
 
 // "<preset>-<mode>-s<S>-<H>x<W>" or "mpvit-<mode>-<H>x<W>".
+std::vector<int64_t> g_iters;  // --iters; empty: the preset's
+
 Case make_case(const std::string& name) {
   std::vector<std::string> part;
   for (size_t a = 0, b; a <= name.size(); a = b + 1) {
@@ -155,6 +162,7 @@ Case make_case(const std::string& name) {
       part[0] == "paper" ? gr::models::GatedRCCBConfig::paper() : gr::models::GatedRCCBConfig::cpu();
   cfg.resolution_ratio = 3;
   cfg.full_resolution = part[2] == "s3";
+  if (!g_iters.empty()) cfg.iterations = g_iters;
   gr::Generator gen(1);
   auto net = std::make_shared<gr::models::GatedRCCBStereo<float>>(cfg, gen);
   auto in = std::make_shared<gr::models::GatedRCCBInputs<float>>(grt::random_inputs<float>(1, h, w, 3, 2));
@@ -179,10 +187,37 @@ Case make_case(const std::string& name) {
   return c;
 }
 
+std::string iters_tag() {
+  if (g_iters.empty()) return "";
+  return " iters=" + std::to_string(g_iters[0]) + "," + std::to_string(g_iters[1]) + "," + std::to_string(g_iters[2]);
+}
+
+double cpu_seconds() {
+  struct rusage u {};
+  getrusage(RUSAGE_SELF, &u);
+  return double(u.ru_utime.tv_sec + u.ru_stime.tv_sec) + 1e-6 * double(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+double g_last_cpu = 0;  // CPU seconds of the last seconds() call
+
 double seconds(const std::function<void()>& f) {
+  const double c0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   f();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  g_last_cpu = cpu_seconds() - c0;
+  return t;
+}
+
+std::string join(const std::vector<double>& v) {
+  std::string out;
+  for (double t : v) out += (out.empty() ? "" : ",") + std::to_string(t);
+  return out;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
 }
 
 }  // namespace
@@ -207,10 +242,19 @@ int main(int argc, char** argv) {
     else if (a == "--profile") profile = true;
     else if (a == "--mem-limit-gib") mem_limit_gib = std::atof(next().c_str());
     else if (a == "--rss-every") rss_every = std::atof(next().c_str());
+    else if (a == "--iters") {
+      const std::string v = next();
+      long x[3];
+      if (std::sscanf(v.c_str(), "%ld,%ld,%ld", &x[0], &x[1], &x[2]) != 3) {
+        std::fprintf(stderr, "bench_gated_rccb: --iters needs A,B,C, got %s\n", v.c_str());
+        return 2;
+      }
+      g_iters = {x[0], x[1], x[2]};
+    }
     else {
       std::fprintf(stderr,
                    "usage: bench_gated_rccb --case NAME [--threads T] [--repeats R] [--warmup W] [--profile] "
-                   "[--mem-limit-gib G] [--rss-every S]\n");
+                   "[--mem-limit-gib G] [--rss-every S] [--iters A,B,C]\n");
       return 2;
     }
   }
@@ -246,20 +290,18 @@ int main(int argc, char** argv) {
   std::fprintf(stderr, "%s: %s, %ld parameters, %d thread(s), RSS after setup %.0f MiB\n", g_case.c_str(),
                c.about.c_str(), long(c.params), g_threads, model_rss);
   for (int i = 0; i < warmup; ++i) std::fprintf(stderr, "warm-up %.3f s\n", seconds(c.run));
-  std::vector<double> s;
+  std::vector<double> s, cpu;
   for (int i = 0; i < repeats; ++i) {
     s.push_back(seconds(c.run));
-    std::fprintf(stderr, "run %d %.3f s\n", i, s.back());
+    cpu.push_back(g_last_cpu);
+    std::fprintf(stderr, "run %d %.3f s (CPU %.3f s)\n", i, s.back(), cpu.back());
   }
   if (!s.empty()) {
-    std::vector<double> sorted = s;
-    std::sort(sorted.begin(), sorted.end());
-    std::string times;
-    for (double t : s) times += (times.empty() ? "" : ",") + std::to_string(t);
-    std::printf("RESULT case=%s threads=%d median_s=%.4f min_s=%.4f repeats=%d warmup=%d peak_rss_MiB=%.1f "
-                "model_rss_MiB=%.1f params=%ld times=%s\n",
-                g_case.c_str(), g_threads, sorted[sorted.size() / 2], sorted.front(), repeats, warmup, peak_rss_mib(),
-                model_rss, long(c.params), times.c_str());
+    std::printf("RESULT case=%s%s threads=%d median_s=%.4f min_s=%.4f repeats=%d warmup=%d peak_rss_MiB=%.1f "
+                "model_rss_MiB=%.1f params=%ld times=%s cpu_median_s=%.4f cpu_times=%s\n",
+                g_case.c_str(), iters_tag().c_str(), g_threads, median(s), *std::min_element(s.begin(), s.end()),
+                repeats, warmup, peak_rss_mib(), model_rss, long(c.params), join(s).c_str(), median(cpu),
+                join(cpu).c_str());
     std::fflush(stdout);
   }
   if (profile) {
@@ -267,8 +309,8 @@ int main(int argc, char** argv) {
     gr::profiler::enable(true);
     const double t = seconds(c.run);
     gr::profiler::enable(false);
-    std::printf("PROFILED case=%s threads=%d s=%.4f peak_rss_MiB=%.1f\n", g_case.c_str(), g_threads, t,
-                peak_rss_mib());
+    std::printf("PROFILED case=%s%s threads=%d s=%.4f cpu_s=%.4f peak_rss_MiB=%.1f\n", g_case.c_str(),
+                iters_tag().c_str(), g_threads, t, g_last_cpu, peak_rss_mib());
     std::printf("%s", gr::profiler::report(g_case + ", " + std::to_string(g_threads) + " thread(s)").c_str());
     std::fflush(stdout);
   }
