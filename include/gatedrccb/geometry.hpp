@@ -4,4 +4,5 @@
 #include "geometry/dual.hpp"
 #include "geometry/intrinsics.hpp"
 #include "geometry/projection.hpp"
+#include "geometry/reproject_depth.hpp"
 #include "geometry/se3.hpp"
