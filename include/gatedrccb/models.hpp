@@ -10,6 +10,7 @@
 #include "models/gated_rccb.hpp"
 #include "models/gated_rccb_config.hpp"
 #include "models/gated_rccb_geometry.hpp"
+#include "models/gated_rccb_infer.hpp"
 #include "models/gated_rccb_parts.hpp"
 #include "models/loftr.hpp"
 #include "models/mpvit.hpp"
@@ -20,4 +21,5 @@
 // gatedrccb::io target defines it), or include them by name.
 #if defined(GATEDRCCB_WITH_IO)
 #include "models/crestereo_weights.hpp"
+#include "models/gated_rccb_weights.hpp"
 #endif
