@@ -7,7 +7,12 @@ project(gatedrccb_consumer LANGUAGES CXX)
 set(GATEDRCCB_CONSUME "install" CACHE STRING "install | subdir | fetch")
 set(GATEDRCCB_SOURCE "${CMAKE_CURRENT_SOURCE_DIR}/../.." CACHE PATH "gatedrccb source tree (subdir, fetch)")
 
-if(GATEDRCCB_CONSUME STREQUAL "install")
+# The Gated-RCCB consumer below asks for the io component (the package's config then needs its libraries). OPTIONAL:
+# the config sets no gatedrccb_io_FOUND, so check_required_components refuses io as a REQUIRED component.
+option(GATEDRCCB_CONSUMER_MODEL "Build and run the Gated-RCCB consumer (install mode, needs gatedrccb::io)" ON)
+if(GATEDRCCB_CONSUME STREQUAL "install" AND GATEDRCCB_CONSUMER_MODEL)
+  find_package(gatedrccb 0.1 CONFIG REQUIRED OPTIONAL_COMPONENTS io)
+elseif(GATEDRCCB_CONSUME STREQUAL "install")
   find_package(gatedrccb 0.1 CONFIG REQUIRED)
 elseif(GATEDRCCB_CONSUME STREQUAL "subdir")
   add_subdirectory("${GATEDRCCB_SOURCE}" gatedrccb)
@@ -27,3 +32,15 @@ add_executable(consumer main.cpp)
 target_link_libraries(consumer PRIVATE gatedrccb::gatedrccb)
 enable_testing()
 add_test(NAME consumer COMMAND consumer)
+
+# The Gated-RCCB inference path (gated_rccb.cpp: a tiny model's weights + config JSON saved, loaded back, one eval
+# forward) needs the io component. Built in the install mode only (the mode that tests the installed headers; one
+# more header-only compile of the network instead of three), and run right after it is built, so that building the
+# consumer checks it ("ok" or the build fails). -DGATEDRCCB_CONSUMER_MODEL=OFF leaves it out.
+if(GATEDRCCB_CONSUMER_MODEL AND GATEDRCCB_CONSUME STREQUAL "install" AND TARGET gatedrccb::io)
+  add_executable(consumer_gated_rccb gated_rccb.cpp)
+  target_link_libraries(consumer_gated_rccb PRIVATE gatedrccb::gatedrccb gatedrccb::io)
+  add_custom_command(TARGET consumer_gated_rccb POST_BUILD COMMAND consumer_gated_rccb
+                     COMMENT "running consumer_gated_rccb" VERBATIM)
+  add_test(NAME consumer_gated_rccb COMMAND consumer_gated_rccb)
+endif()
