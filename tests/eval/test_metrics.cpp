@@ -38,6 +38,26 @@ TEST_CASE("0-160 m: gt = 0 and gt > 160 excluded, prediction clipped to 0.1 m, e
   CHECK_CLOSE(m.delta3, 500.0 / 6, 1e-14);
 }
 
+TEST_CASE("a prediction of exactly 0 is no prediction: left out of every metric and counted as uncovered") {
+  // The case above with two predictions set to 0 (the (10, 12) and (40, 60) points): the other four are scored as
+  // before, the two are counted, and a tiny positive prediction is still clipped to 0.1 m and scored.
+  TF pred = TF::from_vector({1, 2, 4}, {7, 0, 20, 100, 0.01f, 90, 0, 95});
+  const ev::Metrics m = ev::depth_metrics(pred, case_gt(), ev::range_sparse_0_160());
+  CHECK(m.points == 4);
+  CHECK(m.uncovered == 2);
+  // counted: (20,20) (5,0.1) (100,90) (50,95): errors 0, -4.9, -10, 45
+  CHECK_CLOSE(m.mae, 59.9 / 4, 1e-14);
+  // A prediction of 0 where there is no ground truth (gt = 0) or outside the range is not counted at all.
+  TF pred2 = TF::from_vector({1, 2, 4}, {0, 12, 20, 0, 0.01f, 90, 60, 95});
+  CHECK(ev::depth_metrics(pred2, case_gt(), ev::range_sparse_0_160()).uncovered == 0);
+  // Aggregates sum the uncovered points, also of frames that have none scored.
+  ev::MetricsMean mm;
+  mm.add(m);
+  mm.add(ev::depth_metrics(TF::zeros({1, 2, 4}), case_gt(), ev::range_sparse_0_160()));
+  CHECK(mm.mean().uncovered == 2 + 6);
+  CHECK(mm.mean().frames == 1);
+}
+
 TEST_CASE("100-220 m: the lower bound excludes near points, bounds are inclusive") {
   const ev::Metrics m = ev::depth_metrics(case_pred(), case_gt(), ev::range_accumulated_100_220());
   // counted: (170,100) and (100,90): errors -70, -10

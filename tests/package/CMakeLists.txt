@@ -7,11 +7,11 @@ project(gatedrccb_consumer LANGUAGES CXX)
 set(GATEDRCCB_CONSUME "install" CACHE STRING "install | subdir | fetch")
 set(GATEDRCCB_SOURCE "${CMAKE_CURRENT_SOURCE_DIR}/../.." CACHE PATH "gatedrccb source tree (subdir, fetch)")
 
-# The Gated-RCCB consumer below asks for the io component (the package's config then needs its libraries). OPTIONAL:
-# the config sets no gatedrccb_io_FOUND, so check_required_components refuses io as a REQUIRED component.
+# The Gated-RCCB consumer below asks for the io component (the package's config then needs its libraries), as the
+# README documents: REQUIRED COMPONENTS io.
 option(GATEDRCCB_CONSUMER_MODEL "Build and run the Gated-RCCB consumer (install mode, needs gatedrccb::io)" ON)
 if(GATEDRCCB_CONSUME STREQUAL "install" AND GATEDRCCB_CONSUMER_MODEL)
-  find_package(gatedrccb 0.1 CONFIG REQUIRED OPTIONAL_COMPONENTS io)
+  find_package(gatedrccb 0.1 CONFIG REQUIRED COMPONENTS io)
 elseif(GATEDRCCB_CONSUME STREQUAL "install")
   find_package(gatedrccb 0.1 CONFIG REQUIRED)
 elseif(GATEDRCCB_CONSUME STREQUAL "subdir")

@@ -11,6 +11,9 @@
 //    1280×720 frame counts, and both p and g are clipped to [3, 80] m (a g of 1.5 m counts as 3 m, as Gated2Depth's
 //    and Gated2Gated's eval scripts do). Frames of another size (simulated with --scale) get the same crop scaled
 //    by W/1280 and H/720, rounded to whole pixels.
+// A prediction of exactly 0 means "no prediction here" (the convention of the prediction files: e.g. the pixels a
+// reprojection into the gated-left view could not cover): such a point is left out of every metric and counted in
+// Metrics::uncovered, never scored as 0.1 m. Negative predictions are clipped like any other value.
 // Metrics are computed per frame; a frame without a single counted point is skipped; the reported value is the
 // mean over frames (never over pooled points). Day and night are aggregated separately by the caller (eval/report).
 #include <cmath>
@@ -47,6 +50,7 @@ struct Metrics {
   double delta2 = std::numeric_limits<double>::quiet_NaN();
   double delta3 = std::numeric_limits<double>::quiet_NaN();
   int64_t points = 0;  // counted points (summed over frames for an aggregate)
+  int64_t uncovered = 0;  // points with ground truth but a prediction of 0 ("none"), left out (summed likewise)
   int64_t frames = 0;  // frames that contributed (1 for a frame with points, 0 without)
   bool valid() const { return frames > 0; }
 };
@@ -99,7 +103,7 @@ Metrics depth_metrics(const Tensor<T>& pred, const Tensor<T>& gt, const EvalRang
   if (r.g2d_crop) c = gated2depth_crop(hg, wg);
   // Sums in double, in row-major order (deterministic).
   double se = 0, ae = 0, re = 0;
-  int64_t n = 0, d1 = 0, d2 = 0, d3 = 0;
+  int64_t n = 0, d1 = 0, d2 = 0, d3 = 0, uncovered = 0;
   const double t1 = 1.25, t2 = 1.25 * 1.25, t3 = 1.25 * 1.25 * 1.25;
   for (int64_t y = c.y0; y < c.y1; ++y)
     for (int64_t x = c.x0; x < c.x1; ++x) {
@@ -112,6 +116,10 @@ Metrics depth_metrics(const Tensor<T>& pred, const Tensor<T>& gt, const EvalRang
         gv = std::min(std::max(gv, r.lo), r.hi);
       }
       if (std::isnan(pv)) fail("depth_metrics", "prediction is NaN at pixel (y=", y, ", x=", x, ")");
+      if (pv == 0) {
+        ++uncovered;
+        continue;
+      }
       pv = std::min(std::max(pv, r.pred_min), r.pred_max);
       const double e = pv - gv;
       se += e * e;
@@ -124,6 +132,7 @@ Metrics depth_metrics(const Tensor<T>& pred, const Tensor<T>& gt, const EvalRang
       ++n;
     }
   Metrics m;
+  m.uncovered = uncovered;
   if (n == 0) return m;
   const double dn = double(n);
   m.rmse = std::sqrt(se / dn);
@@ -141,6 +150,7 @@ Metrics depth_metrics(const Tensor<T>& pred, const Tensor<T>& gt, const EvalRang
 class MetricsMean {
  public:
   void add(const Metrics& m) {
+    uncovered_ += m.uncovered;
     if (!m.valid()) return;
     rmse_ += m.rmse;
     mae_ += m.mae;
@@ -155,6 +165,7 @@ class MetricsMean {
     Metrics m;
     m.points = points_;
     m.frames = frames_;
+    m.uncovered = uncovered_;
     if (frames_ == 0) return m;
     const double f = double(frames_);
     m.rmse = rmse_ / f;
@@ -168,7 +179,7 @@ class MetricsMean {
 
  private:
   double rmse_ = 0, mae_ = 0, ard_ = 0, d1_ = 0, d2_ = 0, d3_ = 0;
-  int64_t points_ = 0, frames_ = 0;
+  int64_t points_ = 0, frames_ = 0, uncovered_ = 0;
 };
 
 }  // namespace gatedrccb::eval

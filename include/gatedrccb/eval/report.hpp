@@ -96,6 +96,14 @@ inline std::string table1_markdown(const Report& r, int64_t spec = -1) {
           detail::fmt2(m.ard) + " | " + detail::fmt2(m.mae) + " | " + detail::fmt2(m.delta1) + " | " +
           detail::fmt2(m.delta2) + " | " + detail::fmt2(m.delta3) + " |\n";
   }
+  int64_t uncovered = 0, points = 0;
+  for (bool night : {true, false}) {
+    uncovered += r.mean(s, night).uncovered;
+    points += r.mean(s, night).points;
+  }
+  if (uncovered > 0)
+    md += "\n" + std::to_string(uncovered) + " ground-truth points had no prediction (0 in the prediction files) and " +
+          "are left out of the metrics, beside " + std::to_string(points) + " scored.\n";
   return md;
 }
 

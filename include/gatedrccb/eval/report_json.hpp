@@ -4,7 +4,7 @@
 //   "summary": [ { "ground_truth": "sparse", "range": "0-160m", "lo_m", "hi_m", "protocol": "range"|"clip_both",
 //                  "day": {metrics}, "night": {metrics} }, ... ],
 //   "frames": [ { "id", "daytime": "day"|"night", "<gt>/<range>": {metrics} or null, ... }, ... ] }
-// with {metrics} = { "rmse_m", "mae_m", "ard", "delta1_pct", "delta2_pct", "delta3_pct", "points", "frames" };
+// with {metrics} = { "rmse_m", "mae_m", "ard", "delta1_pct", "delta2_pct", "delta3_pct", "points", "uncovered", "frames" };
 // a daytime without frames (or a frame without counted points) gives null metric values.
 #include <nlohmann/json.hpp>
 
@@ -16,7 +16,7 @@ inline nlohmann::json metrics_to_json(const Metrics& m) {
   auto num = [](double v) { return std::isnan(v) ? nlohmann::json(nullptr) : nlohmann::json(v); };
   return {{"rmse_m", num(m.rmse)},         {"mae_m", num(m.mae)},           {"ard", num(m.ard)},
           {"delta1_pct", num(m.delta1)},   {"delta2_pct", num(m.delta2)},   {"delta3_pct", num(m.delta3)},
-          {"points", m.points},            {"frames", m.frames}};
+          {"points", m.points},            {"uncovered", m.uncovered},      {"frames", m.frames}};
 }
 
 inline nlohmann::json report_to_json(const Report& r, bool with_frames = true) {
