@@ -1,10 +1,17 @@
 # examples/*.cpp: small programs a user copies from, one executable each.
 # examples/gatedrccb/: the command-line tool `gatedrccb`; every cmd_*.cpp there registers one subcommand.
+# GATEDRCCB_TOOLS_OPT (e.g. -O1; empty: the build type's flags) is appended to these programs' flags: CI builds them
+# only to check that they compile and to run the CLI tests on tiny inputs, where -O1 halves their compile time
+# (cmd_infer.cpp: 76 s of CPU at -O3, 40 s at -O1).
+set(GATEDRCCB_TOOLS_OPT "" CACHE STRING "Extra optimisation flag of the examples and the CLI (CI: -O1)")
 file(GLOB gatedrccb_example_srcs CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
 foreach(src IN LISTS gatedrccb_example_srcs)
   get_filename_component(name "${src}" NAME_WE)
   add_executable(example_${name} "${src}")
   set_target_properties(example_${name} PROPERTIES OUTPUT_NAME ${name})
+  if(GATEDRCCB_TOOLS_OPT)
+    target_compile_options(example_${name} PRIVATE ${GATEDRCCB_TOOLS_OPT})
+  endif()
   target_link_libraries(example_${name} PRIVATE gatedrccb_kernels gatedrccb_dev_flags)
   if(TARGET gatedrccb_io)
     target_link_libraries(example_${name} PRIVATE gatedrccb_io)
@@ -15,6 +22,9 @@ if(CLI11_FOUND AND TARGET gatedrccb_io)
   file(GLOB gatedrccb_cli_srcs CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/gatedrccb/*.cpp")
   add_executable(gatedrccb_cli ${gatedrccb_cli_srcs})
   set_target_properties(gatedrccb_cli PROPERTIES OUTPUT_NAME gatedrccb)
+  if(GATEDRCCB_TOOLS_OPT)
+    target_compile_options(gatedrccb_cli PRIVATE ${GATEDRCCB_TOOLS_OPT})
+  endif()
   target_link_libraries(gatedrccb_cli PRIVATE gatedrccb_kernels gatedrccb_io CLI11::CLI11 gatedrccb_dev_flags)
   target_include_directories(gatedrccb_cli PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}/gatedrccb")
   if(GATEDRCCB_INSTALL)
