@@ -124,9 +124,16 @@ if(GATEDRCCB_BUILD_TESTS OR GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
       target_compile_definitions(${name} INTERFACE ${ARGN})
     endif()
   endfunction()
+  # GATEDRCCB_TOOLS_OPT (e.g. -O1; empty: the build type's flags) is appended to the flags of the tools (examples,
+  # the CLI) and of these instances, which only the tools and benchmarks link (the tests link their own): CI builds
+  # the tools to check that they compile and to run the CLI tests on tiny inputs, at about half the -O3 time.
+  set(GATEDRCCB_TOOLS_OPT "" CACHE STRING "Extra optimisation flag of the examples, the CLI and their op instances (CI: -O1)")
   if(GATEDRCCB_BUILD_EXAMPLES OR GATEDRCCB_BUILD_BENCH)
     gatedrccb_add_kernels(gatedrccb_kernels)
     add_library(gatedrccb::kernels ALIAS gatedrccb_kernels)
+    if(GATEDRCCB_TOOLS_OPT AND GATEDRCCB_COMPILED)
+      target_compile_options(gatedrccb_kernels PRIVATE ${GATEDRCCB_TOOLS_OPT})
+    endif()
   endif()
 endif()
 

@@ -1,9 +1,7 @@
 # examples/*.cpp: small programs a user copies from, one executable each.
 # examples/gatedrccb/: the command-line tool `gatedrccb`; every cmd_*.cpp there registers one subcommand.
-# GATEDRCCB_TOOLS_OPT (e.g. -O1; empty: the build type's flags) is appended to these programs' flags: CI builds them
-# only to check that they compile and to run the CLI tests on tiny inputs, where -O1 halves their compile time
-# (cmd_infer.cpp: 76 s of CPU at -O3, 40 s at -O1).
-set(GATEDRCCB_TOOLS_OPT "" CACHE STRING "Extra optimisation flag of the examples and the CLI (CI: -O1)")
+# GATEDRCCB_TOOLS_OPT (the top-level CMakeLists.txt; CI: -O1) is appended to these programs' flags: -O1 halves their
+# compile time (cmd_infer.cpp: 76 s of CPU at -O3, 40 s at -O1).
 file(GLOB gatedrccb_example_srcs CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
 foreach(src IN LISTS gatedrccb_example_srcs)
   get_filename_component(name "${src}" NAME_WE)
