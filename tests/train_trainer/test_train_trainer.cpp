@@ -1,7 +1,8 @@
 // train::train_run (include/gatedrccb/train/trainer.hpp) on a tiny dataset simulated here (the simulator API and the
 // layout writer, --scale 0.1: gated 128×72, RCCB 384×216) with a tiny Gated-RCCB (the cpu preset shrunk:
 // CREStereo-encoder backbones 8/8/16, D = 16, iterations {1, 1, 2}, gated crop 32×64):
-//   - the training loss falls by >= 50 % within 60 steps on 2 frames (AdamW 2e-3, constant);
+//   - the training loss falls by >= 50 % within 60 steps on 2 frames (AdamW 2e-3, constant), with two validations
+//     (val.csv, val.json, the best checkpoint);
 //   - a run stopped by SIGTERM after step 2 (2 threads) and resumed to step 4 (1 thread) ends with the weights and
 //     optimizer state of an uninterrupted 4-step run (1 thread), bit for bit; train.csv has a header + 4 lines;
 //   - a truncated or corrupt checkpoint is refused with an error naming the file, the earlier one still verifies;
@@ -95,7 +96,7 @@ std::string error_of(const std::function<void()>& f) {
 
 }  // namespace
 
-TEST_CASE("train_run: the loss of a tiny Gated-RCCB falls by half within a few dozen steps") {
+TEST_CASE("train_run: the loss of a tiny Gated-RCCB falls by half within 60 steps; validation every 30") {
   gr::set_num_threads(2);
   tr::RunConfig c = tiny(60);
   c.seed = 5;
@@ -104,7 +105,8 @@ TEST_CASE("train_run: the loss of a tiny Gated-RCCB falls by half within a few d
   const std::string root = o.dataset;
   gr::io::write_file_atomic(root + "/splits/two.txt", std::string("000000\n000001\n"));
   c.data.split = "two";
-  c.data.val_split = "none";
+  c.data.val_split = "two";  // validation on the training frames, whole, every 30 steps
+  c.intervals.validate = 30;
   const tr::TrainResult r = tr::train_run(c, o);
   REQUIRE(r.losses.size() == 60);
   const double first = (r.losses[0] + r.losses[1]) / 2;
@@ -116,6 +118,9 @@ TEST_CASE("train_run: the loss of a tiny Gated-RCCB falls by half within a few d
   CHECK(fs::exists(o.out + "/loss_curves.png"));
   CHECK(fs::exists(o.out + "/last.safetensors"));
   CHECK(fs::exists(o.out + "/last.json"));
+  CHECK(gr::io::read_text_lines(o.out + "/val.csv").size() == 3);
+  CHECK(fs::exists(o.out + "/val.json"));
+  CHECK(tr::load_checkpoint_state(o.out, "best").best_step > 0);
 }
 
 TEST_CASE("train_run: stop by SIGTERM at step 2, resume, and get bitwise the weights of an uninterrupted run") {

@@ -57,7 +57,7 @@ inline ValidationResult validate_gated_rccb(models::GatedRCCBStereo<float>& mode
     const models::GatedRCCBInputs<float> in = gated_rccb_inputs(s, model.config);
     const Tensor<float>& gt = detail::validation_gt(s, run);
     const auto d = models::gated_rccb_infer_gated_left(model, in, Int2{gt.size(1), gt.size(2)});
-    mean.add(eval::depth_metrics(narrow(d.depth, 0, 0, 1).contiguous(), gt, range));
+    mean.add(eval::depth_metrics(reshape(narrow(d.depth, 0, 0, 1).contiguous(), {1, gt.size(1), gt.size(2)}), gt, range));
     ++r.frames;
   }
   r.metrics = mean.mean();
