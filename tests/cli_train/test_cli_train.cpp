@@ -1,0 +1,110 @@
+// `gatedrccb train` (examples/gatedrccb/cmd_train.cpp) end to end on a tiny simulated dataset (`gatedrccb simulate
+// --scale 0.1 --frames 4`): the `cpu` and `crestereo` presets for 2 steps write config.json, command.txt, train.csv
+// (a header + 2 lines), a checkpoint (last.safetensors + last.json + ckpt-000002.*) and loss_curves.png; `--resume
+// --steps 3` continues to step 3 (train.csv: 3 lines); a second fresh run into the same --out, an unknown preset and
+// a changed configuration on resume are refused with a message.
+// The program is looked up next to this test's build folder (<build>/examples/gatedrccb), or at $GATEDRCCB_CLI;
+// where the build has no CLI target the cases are skipped with a message, where it has one not built yet they fail.
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gatedrccb/io/atomic_file.hpp>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string find_cli(std::string* why) {
+  if (const char* env = std::getenv("GATEDRCCB_CLI")) return env;
+  const fs::path build = fs::canonical("/proc/self/exe").parent_path().parent_path();
+  const fs::path exe = build / "examples" / "gatedrccb";
+  if (fs::is_regular_file(exe)) return exe.string();
+  if (fs::is_directory(build / "examples" / "CMakeFiles" / "gatedrccb_cli.dir")) {
+    *why = "the build has the CLI target but " + exe.string() + " is not built (build target gatedrccb_cli)";
+    return "";
+  }
+  *why = "this build has no gatedrccb program (examples off or no CLI11): skipped";
+  return "";
+}
+
+std::string tmp(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("gatedrccb_cli_train_" + std::to_string(::getpid())) / name;
+  fs::create_directories(p.parent_path());
+  return p.string();
+}
+
+struct Run {
+  int status = -1;
+  std::string err;
+};
+
+Run run(const std::string& cli, const std::string& args) {
+  const std::string e = tmp("err.txt");
+  const std::string cmd = "'" + cli + "' " + args + " > /dev/null 2> '" + e + "'";
+  const int rc = std::system(cmd.c_str());
+  Run r;
+  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  const auto b = gatedrccb::io::read_file_bytes(e);
+  r.err.assign(b.begin(), b.end());
+  return r;
+}
+
+bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+size_t csv_lines(const std::string& path) { return gatedrccb::io::read_text_lines(path).size(); }
+
+}  // namespace
+
+TEST_CASE("gatedrccb train: cpu and crestereo presets, 2 steps, then --resume --steps 3") {
+  std::string why;
+  const std::string cli = find_cli(&why);
+  if (cli.empty()) {
+    REQUIRE_MESSAGE(contains(why, "skipped"), why);
+    MESSAGE(why);
+    return;
+  }
+  const std::string data = tmp("data");
+  REQUIRE(run(cli, "simulate --out '" + data + "' --scale 0.1 --frames 4 --quiet").status == 0);
+
+  for (const std::string preset : {"cpu", "crestereo"}) {
+    CAPTURE(preset);
+    const std::string out = tmp("run-" + preset);
+    const std::string base = "train --dataset '" + data + "' --config " + preset + " --out '" + out + "' --threads 2";
+    const Run r1 = run(cli, base + " --steps 2");
+    REQUIRE_MESSAGE(r1.status == 0, r1.err);
+    CHECK(contains(r1.err, "train"));
+    CHECK(csv_lines(out + "/train.csv") == 3);
+    CHECK(contains(gatedrccb::io::read_text_lines(out + "/train.csv")[0], "step,loss,"));
+    for (const char* f : {"/config.json", "/command.txt", "/last.safetensors", "/last.json", "/last.optim.safetensors",
+                          "/last.state.json", "/ckpt-000002.safetensors", "/loss_curves.png"})
+      CHECK_MESSAGE(fs::is_regular_file(out + f), f);
+    // The validation split of 4 frames is empty: one line says so.
+    CHECK(contains(r1.err, "no validation"));
+
+    const Run again = run(cli, base + " --steps 2");
+    CHECK(again.status != 0);
+    CHECK(contains(again.err, "--resume"));
+
+    const Run r2 = run(cli, base + " --resume --steps 3");
+    REQUIRE_MESSAGE(r2.status == 0, r2.err);
+    CHECK(contains(r2.err, "resumed"));
+    CHECK(csv_lines(out + "/train.csv") == 4);
+    CHECK(fs::is_regular_file(out + "/ckpt-000003.state.json"));
+    CHECK(csv_lines(out + "/command.txt") == 2);
+  }
+
+  // A changed configuration on resume, and an unknown preset.
+  const std::string out = tmp("run-cpu");
+  const Run changed = run(cli, "train --dataset '" + data + "' --config paper --out '" + out + "' --resume --steps 4");
+  CHECK(changed.status != 0);
+  CHECK(contains(changed.err, "differs"));
+  const Run unknown = run(cli, "train --dataset '" + data + "' --config nosuch --out '" + tmp("x") + "'");
+  CHECK(unknown.status != 0);
+  CHECK(contains(unknown.err, "neither a preset"));
+}
