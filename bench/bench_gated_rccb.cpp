@@ -29,7 +29,9 @@
 // "RSS t=... rss_MiB=... peak_MiB=..." to stderr every S seconds (the memory growth of a long or failing case).
 // --iters A,B,C replaces the preset's iterations at 1/16, 1/8, 1/4 (the RESULT line then names them, iters=A,B,C):
 // an eval forward builds no graph, so its peak RSS does not grow with the iterations, and 1,1,1 measures the peak of
-// a size whose full forward would run too long (every level, the CSM and PCW still run once).
+// a size whose full forward would run too long (every level and the CSM still run once; PCW needs iteration 2).
+// On a machine shared with other jobs, time 2 threads with OMP_WAIT_POLICY=PASSIVE: with libgomp's default
+// spin-wait a loaded machine slowed the MPViT-small forward+backward from 2.6 s to 44 s (bench/gated_rccb.md).
 #include <sys/resource.h>
 
 #include <algorithm>

@@ -30,9 +30,12 @@ and thread count:
 blas=: the libblas the child loaded. Debian's python3-torch 1.13 (BLAS_INFO=generic) runs nn.Linear (addmm) on the
 generic libblas.so.3, which is netlib's reference BLAS unless an optimised one is installed; MPViT's MLPs and
 projections are Linear layers, so that BLAS decides the peer's time (bench/gated_rccb.md). To time the peer with
-OpenBLAS without touching the system, unpack Debian's libopenblas0-pthread (`apt-get download`, `dpkg -x`) and run
-with LD_LIBRARY_PATH=<unpacked>/usr/lib/x86_64-linux-gnu/openblas-pthread (the children inherit it; the child sets
-OPENBLAS_NUM_THREADS to its thread count).
+OpenBLAS without touching the system, unpack Debian's libopenblas0-openmp (`apt-get download`, `dpkg -x`) and run
+with LD_LIBRARY_PATH=<unpacked>/usr/lib/x86_64-linux-gnu/openblas-openmp (the children inherit it; the child sets
+OPENBLAS_NUM_THREADS to its thread count). Prefer the OpenMP build: libopenblas0-pthread keeps its own pool of
+threads beside torch's OpenMP ones, 4 busy threads on 2 cores at --threads 2.
+On a machine shared with other jobs, run 2-thread comparisons with OMP_WAIT_POLICY=PASSIVE on both sides (torch's
+OpenMP is libgomp, as ours): with the default spin-wait, a loaded machine slows 2-thread runs by up to 16x.
 Needs a python3 with torch (Debian's python3-torch 1.13 at /usr/bin/python3).
 """
 import argparse
