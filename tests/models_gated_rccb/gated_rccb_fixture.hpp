@@ -36,7 +36,8 @@ inline GatedRCCBConfig tiny_config() {
 // The model's constructor and forward are compiled once, in model_instance.cpp (each test file that instantiated
 // them cost ~30 s of CPU at -O1).
 std::unique_ptr<GatedRCCBStereo<float>> make_model(const GatedRCCBConfig& c, uint64_t seed);
-gr::models::GatedRCCBOutput<float> run_model(GatedRCCBStereo<float>& m, const GatedRCCBInputs<float>& in);
+gr::models::GatedRCCBOutput<float> run_model(GatedRCCBStereo<float>& m, const GatedRCCBInputs<float>& in,
+                                            bool unimodal = false);
 
 // Gated hg×wg (5 channels), RCCB (ratio·hg)×(ratio·wg); values in [0, 1].
 template <class T = float>

@@ -8,8 +8,9 @@ std::unique_ptr<GatedRCCBStereo<float>> make_model(const GatedRCCBConfig& c, uin
   return std::make_unique<GatedRCCBStereo<float>>(c, gen);
 }
 
-gr::models::GatedRCCBOutput<float> run_model(GatedRCCBStereo<float>& m, const GatedRCCBInputs<float>& in) {
-  return m.forward(in);
+gr::models::GatedRCCBOutput<float> run_model(GatedRCCBStereo<float>& m, const GatedRCCBInputs<float>& in,
+                                            bool unimodal) {
+  return m.forward(in, unimodal);
 }
 
 }  // namespace grt

@@ -105,3 +105,32 @@ TEST_CASE("GatedRCCBStereo: the cpu configuration is bitwise the same for 1 and 
   CHECK(same12);
   CHECK(rerun);
 }
+
+TEST_CASE("GatedRCCBStereo: a uni-modal forward ignores the RCCB pair and leaves the CSM without a gradient") {
+  auto m = make_model(tiny_config(), 6);
+  m->train();
+  auto in = random_inputs(2, 12, 20, 2, 31);
+  auto other = in;
+  other.rccb_left = other.rccb_left * 0.5f;
+  other.rccb_right = TF::zeros(in.rccb_right.shape());
+  const auto a = run_model(*m, in, true), b = run_model(*m, other, true);
+  REQUIRE(a.disparities.size() == b.disparities.size());
+  for (size_t i = 0; i < a.disparities.size(); ++i) CHECK(same_bits(a.disparities[i], b.disparities[i]));
+  CHECK(gr::amax(gr::abs(a.xi)).item() == 0.f);
+  // The multi-modal forward does read them.
+  const auto c = run_model(*m, in), d = run_model(*m, other);
+  CHECK_FALSE(same_bits(c.disparities.back(), d.disparities.back()));
+  // One backward of the uni-modal outputs: the CSM and the RCCB network get no gradient, the rest does.
+  TF loss = loss_on_all(a);
+  loss.backward();
+  for (auto& p : m->named_parameters()) {
+    INFO(p.first);
+    const bool rccb_side = p.first.rfind("csm.", 0) == 0 || p.first.rfind("fnet_rccb.", 0) == 0;
+    CHECK(p.second.grad().defined() == !rccb_side);
+  }
+  // Only stereo-rccb-gated has a uni-modal form.
+  GatedRCCBConfig rg = tiny_config();
+  rg.modality = Modality::RccbGated;
+  auto mr = make_model(rg, 6);
+  CHECK_GR_ERROR(run_model(*mr, in, true), "GatedRCCBStereo::forward", "uni-modal", "rccb-gated");
+}

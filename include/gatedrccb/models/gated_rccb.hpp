@@ -3,8 +3,10 @@
 // network"), on CREStereo's cascade (cascade.hpp, the same update block, correlation schedule and convex upsampling)
 // with one feature network per modality, the cross-spectral matching (csm.hpp) and pre-correlation warping.
 //
-// forward(inputs, training = module mode) -> GatedRCCBOutput (gated_rccb_parts.hpp). Outline, with t the target
-// modality (the target camera's) and s the secondary (the other one, for the cross-spectral modalities):
+// forward(inputs, unimodal = false) -> GatedRCCBOutput (gated_rccb_parts.hpp), in the module's training or eval mode;
+// unimodal runs a stereo-rccb-gated model on its target pair alone (no CSM, no PCW: cross-spectral training's
+// uni-modal steps). Outline, with t the target modality (the target camera's) and s the secondary (the other one,
+// for the cross-spectral modalities):
 //   0. Right targets: both pairs are mirrored and swapped (the mirrored right camera is a left camera), the
 //      intrinsics mirrored, X replaced by the pose between the right cameras, mirrored; outputs are mirrored back.
 //      Images are padded (edge replicate, bottom/right, which keeps the intrinsics) to the backbone's multiple
@@ -122,7 +124,13 @@ class GatedRCCBStereo : public nn::Module<T> {
   // The number of disparities a training-mode forward returns.
   int64_t num_predictions() const { return config.total_iterations(); }
 
-  GatedRCCBOutput<T> forward(const GatedRCCBInputs<T>& in) {
+  // unimodal: the target modality alone (no CSM, no PCW: the uni-modal steps of cross-spectral training,
+  // docs/NETWORK.md); only for stereo-rccb-gated (rccb-gated has no target pair to match, the other modalities are
+  // uni-modal already).
+  GatedRCCBOutput<T> forward(const GatedRCCBInputs<T>& in, bool unimodal = false) {
+    check(!unimodal || config.modality == Modality::StereoRccbGated, "GatedRCCBStereo::forward",
+          "a uni-modal forward needs modality stereo-rccb-gated (a target pair plus the other modality), not ",
+          to_string(config.modality));
     const bool training = this->is_training();
     std::unique_ptr<NoGradGuard> no_grad;
     if (!training) no_grad = std::make_unique<NoGradGuard>();
@@ -132,6 +140,7 @@ class GatedRCCBStereo : public nn::Module<T> {
     const bool tgt_gated = is_gated(config.target);
     const int64_t st = tgt_gated ? config.scale() : 1;  // target grid over the target image
     const int64_t m = pad_multiple();
+    const bool cross = config.cross_spectral() && !unimodal;  // the CSM and PCW run
 
     // 1. Features (padded images, one call per modality for both views).
     const Int2 t_size{v.tl.size(2), v.tl.size(3)};
@@ -155,8 +164,10 @@ class GatedRCCBStereo : public nn::Module<T> {
       } else {
         ft_l = ft_l_native;
       }
-      if (config.cross_spectral())
+      if (cross)
         std::tie(fs_l, fs_r) = encode(*fnet_s, v.sl, config.target_pair() ? v.sr : Tensor<T>());
+      else if (albedo_head && !tgt_gated)  // the head of an RCCB target reads the gated-left features
+        fs_l = encode(*fnet_s, v.sl, Tensor<T>()).first;
     }
     // Intrinsics of the target grid (full size) and the level grids of both modalities.
     const Tensor<T> K_grid = scale_intrinsics(v.Kt, double(st), double(st));
@@ -194,7 +205,7 @@ class GatedRCCBStereo : public nn::Module<T> {
       Tensor<T> sl, Ks;
       CorrelationRight<T> prep_t, prep_s;
       if (tr.defined()) prep_t = prepare_correlation_right(tr);
-      if (config.cross_spectral()) {
+      if (cross) {
         sl = pool(fs_l);
         Ks = scale_intrinsics(v.Ks, 1.0 / double(4 * pf), 1.0 / double(4 * pf));
         prep_s = prepare_correlation_right(config.target_pair() ? pool(fs_r) : sl);
@@ -214,13 +225,13 @@ class GatedRCCBStereo : public nn::Module<T> {
         return o.fused;
       };
       Tensor<T> ctx = ctx0;
-      if (csm && L > 0) ctx = run_csm(flow);
+      if (cross && L > 0) ctx = run_csm(flow);
       Tensor<T> net = tanh(narrow(ctx, 1, 0, hd)), inp = relu(narrow(ctx, 1, hd, hd));
 
       auto correlate = [&](int64_t it, const Tensor<T>& f, Tensor<T>& inp_ref) -> Tensor<T> {
         GATEDRCCB_PROFILE("GatedRCCB.correlation");
         if (mono.defined()) return mono;
-        if (csm && it > 0 && it % config.csm_period == 0) inp_ref = relu(narrow(run_csm(f), 1, hd, hd));
+        if (cross && it > 0 && it % config.csm_period == 0) inp_ref = relu(narrow(run_csm(f), 1, hd, hd));
         const CorrelationWindow win = cascade_window(config.search_schedule, it);
         const bool secondary =
             !config.target_pair() || (have_csm && (it / config.modality_period) % 2 == 1);

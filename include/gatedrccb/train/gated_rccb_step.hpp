@@ -18,15 +18,11 @@
 //             consistency term needs a second predicted view and is not computed.
 // Every term compares TrainBatch::clean (un-jittered) images; the network reads TrainBatch::input.
 //
-// cs_training (unimodal_scope): the uni-modal step of the paper's cross-spectral training runs the network with the
-// CSM and PCW off. The model has no run-time switch for that (models/ is not the trainer's to change), so the
-// scope realises it with what exists: for modality stereo-rccb-gated with a gated target it sets the public
-// `config.modality` to stereo-gated (no RCCB features, no secondary correlation) and detaches the public `csm`
-// pointer (no CSM, hence no PCW) for the duration of one forward/backward, and restores both on exit (also on an
-// exception). The CSM's parameters get no gradient in such a step (the optimizer skips them: gradients are reset to
-// none before each step). Other modalities have no uni-modal form the model can run (rccb-gated has no target
-// pair, an RCCB target's albedo head reads the gated features): every step is multi-modal there, and
-// unimodal_supported() says so.
+// cs_training: the uni-modal step of the paper's cross-spectral training runs the network with the CSM and PCW off,
+// GatedRCCBStereo::forward(inputs, /*unimodal=*/true): the target pair alone, no RCCB features. The CSM's parameters
+// get no gradient in such a step (the optimizer skips them: gradients are reset to none before each step). Only
+// stereo-rccb-gated has a uni-modal form (rccb-gated has no target pair; the other modalities are uni-modal), and
+// the trainer predicts the gated-left target: unimodal_supported() says so.
 #include <memory>
 #include <string>
 #include <utility>
@@ -65,33 +61,6 @@ inline bool unimodal_supported(const models::GatedRCCBConfig& c) {
   return c.modality == models::Modality::StereoRccbGated && c.target == models::Camera::GatedLeft;
 }
 
-// See the file comment. Inactive (changes nothing) when `active` is false or the model has no uni-modal form.
-class UnimodalScope {
- public:
-  UnimodalScope(models::GatedRCCBStereo<float>& m, bool active) : m_(m) {
-    if (!active || !unimodal_supported(m.config)) return;
-    saved_modality_ = m.config.modality;
-    saved_csm_ = m.csm;
-    m.config.modality = models::Modality::StereoGated;
-    m.csm = nullptr;
-    active_ = true;
-  }
-  ~UnimodalScope() {
-    if (!active_) return;
-    m_.config.modality = saved_modality_;
-    m_.csm = saved_csm_;
-  }
-  UnimodalScope(const UnimodalScope&) = delete;
-  UnimodalScope& operator=(const UnimodalScope&) = delete;
-  bool active() const { return active_; }
-
- private:
-  models::GatedRCCBStereo<float>& m_;
-  models::Modality saved_modality_ = models::Modality::StereoRccbGated;
-  std::shared_ptr<models::CrossSpectralMatching<float>> saved_csm_;
-  bool active_ = false;
-};
-
 namespace detail {
 
 // Ground-truth disparity f_n·b_n / z (0 where z <= 0) of depth N×1×H×W with per-sample focal f (N×3×3 K) and
@@ -123,9 +92,8 @@ inline StepLoss gated_rccb_loss(models::GatedRCCBStereo<float>& model, const Tra
   const LossConfig& lc = run.losses;
   const int64_t s = mc.scale();
   const data::Sample<float>& c = b.clean;
-  UnimodalScope scope(model, !multimodal);
   const models::GatedRCCBInputs<float> in = gated_rccb_inputs(b.input, model.config);
-  const models::GatedRCCBOutput<float> out = model.forward(in);
+  const models::GatedRCCBOutput<float> out = model.forward(in, !multimodal && unimodal_supported(model.config));
   const Tensor<float>& valid = b.valid;  // N×1×h×w, gated grid
   const int64_t h = valid.size(2), w = valid.size(3);
   const Tensor<float> z_g = s > 1 ? avg_pool2d(out.depth, Int2{s, s}) : out.depth;

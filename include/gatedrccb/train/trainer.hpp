@@ -10,7 +10,7 @@
 // One optimizer step: grad_accum_steps micro-batches of data.batch samples each (train_data.hpp), the loss of the
 // model (gated_rccb_step.hpp, crestereo_step.hpp) divided by grad_accum_steps and back-propagated, gradients clipped
 // to optimizer.grad_clip (clip_grad_norm_; 0: the norm is only measured), the optimizer step, the scheduler step.
-// With losses.cs_training, even steps (0-based) are multi-modal and odd steps uni-modal (UnimodalScope).
+// With losses.cs_training, even steps (0-based) are multi-modal and odd steps uni-modal (forward(inputs, unimodal = true)).
 // Gradients are reset to none before every step, so a parameter without gradient in a step is not updated.
 //
 // Stopping: at schedule.steps (the end of the schedule), at options.stop_after (this invocation only), or on
