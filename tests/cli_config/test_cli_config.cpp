@@ -19,6 +19,7 @@
 #include "../../examples/gatedrccb/config_cmd.hpp"
 #include "../io_files/io_test_util.hpp"
 #include "../train_run_config/run_config_test_util.hpp"
+#include "cli_run.hpp"
 #include "gradcheck.hpp"
 
 namespace fs = std::filesystem;
@@ -29,36 +30,9 @@ using nlohmann::json;
 
 namespace {
 
-// The gatedrccb program, or "" when this build has none (the reason in *why).
-std::string find_cli(std::string* why) {
-  if (const char* env = std::getenv("GATEDRCCB_CLI")) return env;
-  const fs::path build = fs::canonical("/proc/self/exe").parent_path().parent_path();
-  const fs::path exe = build / "examples" / "gatedrccb";
-  if (fs::is_regular_file(exe)) return exe.string();
-  if (fs::is_directory(build / "examples" / "CMakeFiles" / "gatedrccb_cli.dir")) {
-    *why = "the build has the CLI target but " + exe.string() + " is not built (build target gatedrccb_cli)";
-    return "";
-  }
-  *why = "this build has no gatedrccb program (examples off or no CLI11): skipped";
-  return "";
-}
-
-struct Run {
-  int status = -1;
-  std::string out, err;
-};
-
-// Runs `cli args` with standard output and error captured in files.
-Run run(const std::string& cli, const std::string& args) {
-  const std::string o = iotest::tmp_path("cli_out.txt"), e = iotest::tmp_path("cli_err.txt");
-  const std::string cmd = "'" + cli + "' " + args + " > '" + o + "' 2> '" + e + "'";
-  const int rc = std::system(cmd.c_str());
-  Run r;
-  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  r.out = iotest::read_bytes(o);
-  r.err = iotest::read_bytes(e);
-  return r;
-}
+using clitest::find_cli;
+using clitest::Run;
+Run run(const std::string& cli, const std::string& args) { return clitest::run_cli(cli, args); }
 
 }  // namespace
 

@@ -22,56 +22,22 @@
 #include <gatedrccb/train/gated_rccb_files.hpp>
 
 #include "../io_files/io_test_util.hpp"
+#include "cli_run.hpp"
+#include "tiny_gated_rccb.hpp"
 
 namespace fs = std::filesystem;
 namespace gr = gatedrccb;
 
 namespace {
 
-std::string find_cli(std::string* why) {
-  if (const char* env = std::getenv("GATEDRCCB_CLI")) return env;
-  const fs::path build = fs::canonical("/proc/self/exe").parent_path().parent_path();
-  const fs::path exe = build / "examples" / "gatedrccb";
-  if (fs::is_regular_file(exe)) return exe.string();
-  if (fs::is_directory(build / "examples" / "CMakeFiles" / "gatedrccb_cli.dir")) {
-    *why = "the build has the CLI target but " + exe.string() + " is not built (build target gatedrccb_cli)";
-    return "";
-  }
-  *why = "this build has no gatedrccb program (examples off or no CLI11): skipped";
-  return "";
-}
-
-struct Run {
-  int status = -1;
-  std::string out, err;
-};
-
-Run run(const std::string& cli, const std::string& args) {
-  const std::string o = iotest::tmp_path("cli_out.txt"), e = iotest::tmp_path("cli_err.txt");
-  const std::string cmd = "'" + cli + "' " + args + " > '" + o + "' 2> '" + e + "'";
-  const int rc = std::system(cmd.c_str());
-  Run r;
-  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  r.out = iotest::read_bytes(o);
-  r.err = iotest::read_bytes(e);
-  return r;
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+using clitest::contains;
+using clitest::find_cli;
+using clitest::Run;
+Run run(const std::string& cli, const std::string& args) { return clitest::run_cli(cli, args); }
 
 // The tiny model of these tests (CREStereo-encoder backbones, 16 channels, one iteration per level) for the
 // simulator's rig: RCCB at 3× the gated resolution, 5 gated channels.
-gr::models::GatedRCCBConfig tiny() {
-  gr::models::GatedRCCBConfig c = gr::models::GatedRCCBConfig::cpu();
-  c.backbone = gr::models::BackboneKind::CREStereo;
-  c.encoder_stem = 8;
-  c.encoder_layers = {8, 8, 16};
-  c.feature_channels = 16;
-  c.attention_heads = 2;
-  c.iterations = {1, 1, 1};
-  c.posenet_hidden = 8;
-  return c;
-}
+gr::models::GatedRCCBConfig tiny() { return clitest::tiny_gated_rccb(); }
 
 }  // namespace
 

@@ -16,22 +16,15 @@
 
 #include <gatedrccb/io/atomic_file.hpp>
 
+#include "cli_run.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
 
-std::string find_cli(std::string* why) {
-  if (const char* env = std::getenv("GATEDRCCB_CLI")) return env;
-  const fs::path build = fs::canonical("/proc/self/exe").parent_path().parent_path();
-  const fs::path exe = build / "examples" / "gatedrccb";
-  if (fs::is_regular_file(exe)) return exe.string();
-  if (fs::is_directory(build / "examples" / "CMakeFiles" / "gatedrccb_cli.dir")) {
-    *why = "the build has the CLI target but " + exe.string() + " is not built (build target gatedrccb_cli)";
-    return "";
-  }
-  *why = "this build has no gatedrccb program (examples off or no CLI11): skipped";
-  return "";
-}
+using clitest::contains;
+using clitest::find_cli;
+using clitest::Run;
 
 std::string tmp(const std::string& name) {
   const fs::path p = fs::temp_directory_path() / ("gatedrccb_cli_train_" + std::to_string(::getpid())) / name;
@@ -39,23 +32,7 @@ std::string tmp(const std::string& name) {
   return p.string();
 }
 
-struct Run {
-  int status = -1;
-  std::string err;
-};
-
-Run run(const std::string& cli, const std::string& args) {
-  const std::string e = tmp("err.txt");
-  const std::string cmd = "'" + cli + "' " + args + " > /dev/null 2> '" + e + "'";
-  const int rc = std::system(cmd.c_str());
-  Run r;
-  r.status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-  const auto b = gatedrccb::io::read_file_bytes(e);
-  r.err.assign(b.begin(), b.end());
-  return r;
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+Run run(const std::string& cli, const std::string& args) { return clitest::run_cli(cli, args); }
 
 size_t csv_lines(const std::string& path) { return gatedrccb::io::read_text_lines(path).size(); }
 

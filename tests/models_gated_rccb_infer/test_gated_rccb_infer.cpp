@@ -21,6 +21,7 @@
 
 #include "../io_files/io_test_util.hpp"
 #include "gradcheck.hpp"
+#include "tiny_gated_rccb.hpp"
 
 namespace gr = gatedrccb;
 namespace fs = std::filesystem;
@@ -32,14 +33,7 @@ using gr::models::GatedRCCBStereo;
 namespace {
 
 GatedRCCBConfig tiny() {
-  GatedRCCBConfig c = GatedRCCBConfig::cpu();
-  c.backbone = gr::models::BackboneKind::CREStereo;
-  c.encoder_stem = 8;
-  c.encoder_layers = {8, 8, 16};
-  c.feature_channels = 16;
-  c.attention_heads = 2;
-  c.iterations = {1, 1, 1};
-  c.posenet_hidden = 8;
+  GatedRCCBConfig c = clitest::tiny_gated_rccb();
   c.resolution_ratio = 2;
   return c;
 }

@@ -22,6 +22,8 @@
 #include <gatedrccb/train/run_config_presets.hpp>
 #include <gatedrccb/train/trainer.hpp>
 
+#include "tiny_gated_rccb.hpp"
+
 namespace fs = std::filesystem;
 namespace gr = gatedrccb;
 namespace tr = gatedrccb::train;
@@ -55,13 +57,8 @@ const std::string& dataset(int64_t frames) {
 tr::RunConfig tiny(int64_t steps) {
   tr::RunConfig c = tr::run_config_preset("cpu");
   auto& g = c.model.gated_rccb;
-  g.backbone = gr::models::BackboneKind::CREStereo;
-  g.encoder_stem = 8;
-  g.encoder_layers = {8, 8, 16};
-  g.feature_channels = 16;
-  g.attention_heads = 2;
+  g = clitest::tiny_gated_rccb();
   g.iterations = {1, 1, 2};
-  g.posenet_hidden = 8;
   c.data.crop = {32, 64};
   c.data.num_workers = 0;
   c.data.prefetch = 0;

@@ -16,6 +16,19 @@
 namespace gatedrccb {
 namespace models {
 
+// A cascade's search schedule (CREStereoConfig, GatedRCCBConfig): not empty, every window with odd positive sides,
+// a positive dilation and the first window's candidate count. Throws gatedrccb::Error naming `op`.
+inline void validate_search_schedule(const std::vector<CorrelationWindow>& schedule, const char* op) {
+  check(!schedule.empty(), op, "search_schedule is empty");
+  const int64_t k = schedule[0].rows * schedule[0].cols;
+  for (const auto& w : schedule) {
+    check(w.rows > 0 && w.cols > 0 && w.rows % 2 == 1 && w.cols % 2 == 1 && w.dilation > 0, op, "window ", w.rows,
+          "x", w.cols, " (dilation ", w.dilation, ") must have odd positive sides and a positive dilation");
+    check(w.rows * w.cols == k, op, "every window needs the same candidate count: ", w.rows, "x", w.cols, " has ",
+          w.rows * w.cols, ", the first has ", k);
+  }
+}
+
 struct CREStereoConfig {
   // Feature encoder (fnet): the stem's width, then layer1, layer2 (the stride-2 stage) and layer3.
   int64_t stem_channels = 64;
@@ -65,13 +78,7 @@ struct CREStereoConfig {
           feature_channels);
     check(attention_heads > 0 && feature_channels % attention_heads == 0, op, "attention_heads=", attention_heads,
           " must divide feature_channels=", feature_channels);
-    check(!search_schedule.empty(), op, "search_schedule is empty");
-    for (const auto& w : search_schedule) {
-      check(w.rows > 0 && w.cols > 0 && w.rows % 2 == 1 && w.cols % 2 == 1 && w.dilation > 0, op, "window ", w.rows,
-            "x", w.cols, " (dilation ", w.dilation, ") must have odd positive sides and a positive dilation");
-      check(w.rows * w.cols == candidates(), op, "every window needs the same candidate count: ", w.rows, "x", w.cols,
-            " has ", w.rows * w.cols, ", the first has ", candidates());
-    }
+    validate_search_schedule(search_schedule, op);
     check(offset_range > 0, op, "offset_range must be positive, got ", offset_range);
     check(coarse_divisor > 0, op, "coarse_divisor must be positive, got ", coarse_divisor);
   }

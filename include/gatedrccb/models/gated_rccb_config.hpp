@@ -20,6 +20,7 @@
 #include "../core/error.hpp"
 #include "../nn/channel_attention.hpp"
 #include "../ops/correlation.hpp"
+#include "crestereo_config.hpp"
 
 namespace gatedrccb {
 namespace models {
@@ -179,13 +180,7 @@ struct GatedRCCBConfig {
     check(iterations.size() == 3, op, "iterations needs 3 counts (1/16, 1/8, 1/4), got ", iterations.size());
     for (int64_t i : iterations) check(i >= 0, op, "iterations must be >= 0, got ", i);
     check(iterations[2] >= 1, op, "the 1/4 level needs at least 1 iteration, got ", iterations[2]);
-    check(!search_schedule.empty(), op, "search_schedule is empty");
-    for (const auto& w : search_schedule) {
-      check(w.rows > 0 && w.cols > 0 && w.rows % 2 == 1 && w.cols % 2 == 1 && w.dilation > 0, op, "window ", w.rows,
-            "x", w.cols, " (dilation ", w.dilation, ") must have odd positive sides and a positive dilation");
-      check(w.rows * w.cols == candidates(), op, "every window needs the same candidate count: ", w.rows, "x", w.cols,
-            " has ", w.rows * w.cols, ", the first has ", candidates());
-    }
+    validate_search_schedule(search_schedule, op);
     check(offset_range > 0, op, "offset_range must be positive, got ", offset_range);
     check(modality_period >= 1, op, "modality_period must be >= 1, got ", modality_period);
     check(csm_period >= 1, op, "csm_period must be >= 1, got ", csm_period);
