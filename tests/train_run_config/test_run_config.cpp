@@ -419,7 +419,8 @@ TEST_CASE("presets: an unknown name is an error listing the presets") {
 }
 
 TEST_CASE("crop_plan: the crop is clamped to the frame and padded up to a multiple of 32") {
-  train::RunConfig c = train::run_config_preset("paper");  // crop 128 x 256
+  train::RunConfig c = train::run_config_preset("paper");
+  c.data.crop = {128, 256};
   train::CropPlan p = train::crop_plan(c, 720, 1280);
   CHECK(p.crop_h == 128);
   CHECK(p.crop_w == 256);

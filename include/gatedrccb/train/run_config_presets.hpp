@@ -23,13 +23,16 @@ struct RunPreset {
 };
 
 // The full model of the paper (GatedRCCBConfig::paper()). The paper's training hyper-parameters are not in
-// docs/NETWORK.md; these are the project's choice for a GPU: AdamW 2e-4, one-cycle over 100k steps, batch 4,
-// gated crop 128×256 (384×768 on the RCCB target grid).
+// docs/NETWORK.md; these are the project's choice: AdamW 2e-4, one-cycle over 100k steps, an effective batch of 4 as
+// 4 accumulated micro-batches of 1, gated crop 64×128 (192×384 on the RCCB target grid). Sized to train within
+// 24 GiB: the paper model's training step at s = 3 needs ~26 GiB for one 256×512 gated frame (bench/gated_rccb.md),
+// and batch 4 at 128×256 would need several times that; with more memory raise data.batch and the crop.
 inline RunConfig preset_paper() {
   RunConfig c;
   c.model.gated_rccb = models::GatedRCCBConfig::paper();
-  c.data.crop = {128, 256};
-  c.data.batch = 4;
+  c.data.crop = {64, 128};
+  c.data.batch = 1;
+  c.optimizer.grad_accum_steps = 4;
   c.data.num_workers = 4;
   c.data.prefetch = 2;
   c.optimizer.lr = 2e-4;
@@ -59,7 +62,7 @@ inline const std::vector<RunPreset>& run_preset_table() {
        "small Gated-RCCB (GatedRCCBConfig::cpu()) for a 2-core CPU: gated crop 64x128 (192x384 RCCB), batch 1, 2000 "
        "steps",
        [] { return RunConfig{}; }},
-      {"paper", "the paper's full model (GatedRCCBConfig::paper(), Table 3 'full'): gated crop 128x256, batch 4",
+      {"paper", "the paper's full model (GatedRCCBConfig::paper(), Table 3 'full'): gated crop 64x128, batch 1 x 4 accumulated",
        preset_paper},
       {"crestereo",
        "CREStereo on stereo pairs (CREStereoConfig::cpu_small(), I = 10) with the official recipe at CPU size: "
