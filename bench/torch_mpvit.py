@@ -6,8 +6,8 @@ Usage:
     /usr/bin/python3 bench/torch_mpvit.py --src DIR_WITH_MPVIT_PY [--cases fwd,train] [--size 256x512]
                                           [--threads 1,2] [--repeats 3] [--warmup 1] [--json out.json]
 
-DIR_WITH_MPVIT_PY holds the unmodified public mpvit.py (e.g. the repository root of
-`git --git-dir=/work/.mirror/youngwanLEE+MPViT/repo archive HEAD | tar -x -C /tmp/mpvit_src`); nothing of it is in
+DIR_WITH_MPVIT_PY holds the unmodified public mpvit.py (e.g. the root of a clone of
+`https://github.com/youngwanLEE/MPViT`, at e2d86e6 for bench/gated_rccb.md's figures); nothing of it is in
 this repository, it is imported from that path. Its imports of einops and timm are satisfied by the tiny stand-ins
 below when those packages are missing (as tests/models_mpvit/fixtures/make_fixtures.py explains): einops.rearrange
 for the two patterns ConvRelPosEnc uses, timm's DropPath (identity: the drop-path rate is 0), trunc_normal_,
