@@ -30,7 +30,6 @@ using nlohmann::json;
 
 namespace {
 
-using clitest::find_cli;
 using clitest::Run;
 Run run(const std::string& cli, const std::string& args) { return clitest::run_cli(cli, args); }
 
@@ -58,15 +57,7 @@ TEST_CASE("config: a preset's text is its complete JSON, 2-space indented, and l
 }
 
 TEST_CASE("gatedrccb config: the program") {
-  std::string why;
-  const std::string cli = find_cli(&why);
-  if (cli.empty()) {
-    if (why.find("skipped") != std::string::npos) {
-      MESSAGE(why);
-      return;
-    }
-    FAIL(why);
-  }
+  GATEDRCCB_CLI_OR_SKIP(cli);
 
   Run r = run(cli, "config --preset cpu");
   CHECK(r.status == 0);

@@ -31,7 +31,6 @@ namespace gr = gatedrccb;
 namespace {
 
 using clitest::contains;
-using clitest::find_cli;
 using clitest::Run;
 Run run(const std::string& cli, const std::string& args) { return clitest::run_cli(cli, args); }
 
@@ -42,15 +41,7 @@ gr::models::GatedRCCBConfig tiny() { return clitest::tiny_gated_rccb(); }
 }  // namespace
 
 TEST_CASE("infer --dataset: depth files at the ground truth's resolution that eval --pred reads") {
-  std::string why;
-  const std::string cli = find_cli(&why);
-  if (cli.empty()) {
-    if (contains(why, "skipped")) {
-      MESSAGE(why);
-      return;
-    }
-    FAIL(why);
-  }
+  GATEDRCCB_CLI_OR_SKIP(cli);
   const std::string root = iotest::tmp_path("infer_dataset");
   fs::remove_all(root);
   const std::string data = root + "/data", pred = root + "/pred", w = root + "/model.safetensors";
@@ -105,15 +96,7 @@ TEST_CASE("infer --dataset: depth files at the ground truth's resolution that ev
 }
 
 TEST_CASE("infer --dataset: errors and help") {
-  std::string why;
-  const std::string cli = find_cli(&why);
-  if (cli.empty()) {
-    if (contains(why, "skipped")) {
-      MESSAGE(why);
-      return;
-    }
-    FAIL(why);
-  }
+  GATEDRCCB_CLI_OR_SKIP(cli);
   const std::string root = iotest::tmp_path("infer_dataset_err");
   fs::remove_all(root);
   fs::create_directories(root);

@@ -23,7 +23,6 @@ namespace fs = std::filesystem;
 namespace {
 
 using clitest::contains;
-using clitest::find_cli;
 using clitest::Run;
 
 std::string tmp(const std::string& name) {
@@ -39,13 +38,7 @@ size_t csv_lines(const std::string& path) { return gatedrccb::io::read_text_line
 }  // namespace
 
 TEST_CASE("gatedrccb train: cpu and crestereo presets, 2 steps, then --resume --steps 3") {
-  std::string why;
-  const std::string cli = find_cli(&why);
-  if (cli.empty()) {
-    REQUIRE_MESSAGE(contains(why, "skipped"), why);
-    MESSAGE(why);
-    return;
-  }
+  GATEDRCCB_CLI_OR_SKIP(cli);
   const std::string data = tmp("data");
   REQUIRE(run(cli, "simulate --out '" + data + "' --scale 0.1 --frames 4 --quiet").status == 0);
 
