@@ -7,6 +7,7 @@
 #include "train/gated_rccb_step.hpp"
 #include "train/model_inputs.hpp"
 #include "train/optim_setup.hpp"
+#include "train/prefetch.hpp"
 #include "train/run_config.hpp"
 #include "train/run_config_presets.hpp"
 #include "train/train_data.hpp"

@@ -6,7 +6,9 @@
 //   - a run stopped by SIGTERM after step 2 (2 threads) and resumed to step 4 (1 thread) ends with the weights and
 //     optimizer state of an uninterrupted 4-step run (1 thread), bit for bit; train.csv has a header + 4 lines;
 //   - a truncated or corrupt checkpoint is refused with an error naming the file, the earlier one still verifies;
-//   - a changed configuration is refused on resume unless forced; a dataset smaller than a batch names both numbers.
+//   - a changed configuration is refused on resume unless forced; a dataset smaller than a batch names both numbers;
+//   - the loader threads (prefetch.hpp) return make_train_batch's batches in order, pass a reader's error on, and
+//     change no number of a run.
 #include <doctest/doctest.h>
 
 #include <csignal>
@@ -16,60 +18,18 @@
 #include <vector>
 
 #include <gatedrccb/core/parallel.hpp>
-#include <gatedrccb/data/own_layout_writer.hpp>
-#include <gatedrccb/imaging/simulator.hpp>
 #include <gatedrccb/io/atomic_file.hpp>
-#include <gatedrccb/train/run_config_presets.hpp>
+#include <gatedrccb/train/prefetch.hpp>
 #include <gatedrccb/train/trainer.hpp>
 
-#include "tiny_gated_rccb.hpp"
+#include "train_fixture.hpp"
 
 namespace fs = std::filesystem;
 namespace gr = gatedrccb;
 namespace tr = gatedrccb::train;
+using namespace traintest;
 
 namespace {
-
-std::string tmp(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("gatedrccb_train_trainer_" + std::to_string(::getpid())) / name;
-  fs::create_directories(p.parent_path());
-  return p.string();
-}
-
-// `frames` simulated frames (all in split train: indices 0..7 go to train) at scale 0.1.
-const std::string& dataset(int64_t frames) {
-  static std::string root;
-  if (!root.empty()) return root;
-  root = tmp("data");
-  gr::imaging::SimConfig cfg;
-  cfg.scale = 0.1;
-  gr::data::prepare_root(root, false);
-  gr::io::save_calibration(root + "/calib.json", gr::data::rig_calibration(gr::imaging::Rig::make(cfg.scale), cfg));
-  std::vector<std::pair<uint64_t, bool>> done;
-  for (int64_t i = 0; i < frames; ++i) {
-    gr::data::write_frame(root, gr::data::frame_id(uint64_t(i)), gr::imaging::simulate_frame(3, uint64_t(i), cfg));
-    done.emplace_back(uint64_t(i), false);
-  }
-  gr::data::write_splits(root, done);
-  return root;
-}
-
-tr::RunConfig tiny(int64_t steps) {
-  tr::RunConfig c = tr::run_config_preset("cpu");
-  auto& g = c.model.gated_rccb;
-  g = clitest::tiny_gated_rccb();
-  g.iterations = {1, 1, 2};
-  c.data.crop = {32, 64};
-  c.data.num_workers = 0;
-  c.data.prefetch = 0;
-  c.optimizer.lr = 2e-3;
-  c.schedule.name = tr::ScheduleKind::Constant;
-  c.schedule.steps = steps;
-  c.schedule.warmup = 0;
-  c.intervals = {0, 2, 0};
-  c.validate();
-  return c;
-}
 
 tr::TrainOptions options(const std::string& out) {
   tr::TrainOptions o;
@@ -78,17 +38,6 @@ tr::TrainOptions options(const std::string& out) {
   o.handle_signals = true;
   o.on_log = [](const std::string&) {};
   return o;
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const gr::Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 }  // namespace
@@ -188,4 +137,42 @@ TEST_CASE("train_run: a dataset smaller than a batch names both numbers") {
   const std::string e = error_of([&] { tr::train_run(c, o); });
   CHECK(contains(e, "4 frames"));
   CHECK(contains(e, "data.batch = 5"));
+}
+
+TEST_CASE("BatchPrefetcher: loader threads give the batches of make_train_batch, in order, and pass errors on") {
+  gr::set_num_threads(2);
+  const tr::RunConfig c = tiny(1);
+  const tr::TrainFrames frames(dataset(4), "train");
+  tr::BatchPrefetcher loader(frames, c, 3, 2, 3);
+  for (int64_t k = 0; k < 6; ++k) {
+    const int64_t pos = 3 + k * c.data.batch;
+    CHECK(loader.position() == pos);
+    const tr::TrainBatch got = loader.next();
+    const tr::TrainBatch want = tr::make_train_batch(frames, c, pos, c.data.batch);
+    CHECK(got.frames == want.frames);
+    CHECK(got.clean.gated_left.to_vector() == want.clean.gated_left.to_vector());
+    CHECK(got.input.rccb_left.to_vector() == want.input.rccb_left.to_vector());
+    CHECK(got.clean.lidar_dense.to_vector() == want.clean.lidar_dense.to_vector());
+    CHECK(got.clean.K_gated_left.to_vector() == want.clean.K_gated_left.to_vector());
+  }
+  // A frame that cannot be read fails the next() that needs it, with the reader's message.
+  gr::io::write_file_atomic(dataset(4) + "/splits/broken.txt", std::string("000000\n999999\n"));
+  const tr::TrainFrames broken(dataset(4), "broken");
+  tr::BatchPrefetcher bad(broken, c, 0, 2, 2);
+  std::string e;
+  for (int k = 0; k < 2 && e.empty(); ++k) e = error_of([&] { bad.next(); });
+  CHECK(contains(e, "999999"));
+}
+
+TEST_CASE("train_run: loader threads change no number (2 workers, prefetch 2 against none)") {
+  gr::set_num_threads(2);
+  tr::RunConfig c = tiny(3);
+  const tr::TrainResult a = tr::train_run(c, options(tmp("loader0")));
+  c.data.num_workers = 2;
+  c.data.prefetch = 2;
+  const tr::TrainResult b = tr::train_run(c, options(tmp("loader2")));
+  REQUIRE(a.losses.size() == 3);
+  CHECK(a.losses == b.losses);
+  CHECK(gr::io::read_file_bytes(tmp("loader0") + "/last.optim.safetensors") ==
+        gr::io::read_file_bytes(tmp("loader2") + "/last.optim.safetensors"));
 }

@@ -40,7 +40,25 @@ inline std::atomic<int64_t>& multi_block_calls() {
   static std::atomic<int64_t> n{0};
   return n;
 }
+inline bool& serial_thread_flag() {
+  thread_local bool serial = false;
+  return serial;
+}
 }  // namespace detail
+
+// While alive, parallel_for on the constructing thread runs serially (other threads are unaffected). For helper
+// threads beside the computing one, such as the trainer's data loader (train/prefetch.hpp): their OpenMP teams
+// would otherwise compete with the training thread's for the same cores (and spin while they wait).
+class SerialThreadScope {
+ public:
+  SerialThreadScope() : was_(detail::serial_thread_flag()) { detail::serial_thread_flag() = true; }
+  ~SerialThreadScope() { detail::serial_thread_flag() = was_; }
+  SerialThreadScope(const SerialThreadScope&) = delete;
+  SerialThreadScope& operator=(const SerialThreadScope&) = delete;
+
+ private:
+  bool was_;
+};
 
 // Threads the library uses from now on (>= 1). Without OpenMP the library runs serially whatever is set.
 inline void set_num_threads(int n) {
@@ -72,7 +90,7 @@ void parallel_for(int64_t begin, int64_t end, int64_t grain, const F& body) {
   detail::multi_block_calls().fetch_add(1, std::memory_order_relaxed);
 #if GATEDRCCB_HAS_OPENMP
   const int nt = static_cast<int>(std::min<int64_t>(get_num_threads(), nb));
-  if (nt > 1 && !omp_in_parallel()) {
+  if (nt > 1 && !omp_in_parallel() && !detail::serial_thread_flag()) {
     // Exceptions must not escape an OpenMP region: keep the first and rethrow it after the loop.
     std::exception_ptr err;
     std::atomic<bool> failed{false};

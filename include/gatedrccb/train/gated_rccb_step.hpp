@@ -1,28 +1,38 @@
 #pragma once
 // The loss of one Gated-RCCB training micro-batch (docs/TRAINING.md, "What one step predicts"):
-//   gated_rccb_loss(model, batch, run, gating, multimodal) -> GatedRCCBLoss {total, terms}
-// L = c1·L_reproj + c2·L_recon + c3·L_lidar (docs/NETWORK.md, "Losses in the library"), for the target gated-left
-// only (the one view a forward predicts; other targets are refused by the trainer). With s the target grid's
-// scale over the gated image (3 with full_resolution) and z_g the predicted depth brought to the gated grid by an
-// s×s area mean (as inference does):
-//   L_lidar   lidar_sequence_loss over every intermediate disparity on the target grid, against f_t·b_g / z_lidar
-//             of the accumulated (lidar_dense) or sparse LiDAR by losses.lidar, nearest-upsampled s× (each LiDAR
-//             pixel covers its s×s target pixels), masked by its validity and the crop's;
-//   L_recon   reconstruction_loss(albedo, ambient, z_g, the measured slices, the short passive capture, the
-//             dataset's GatingConfig, crop mask) on the gated grid (with the albedo head and c2 > 0);
-//   L_reproj  within the gated pair: gated-right's slices warped into gated-left with z_g and T = T_gl_gr⁻¹ (for
-//             modalities with the gated pair); across: RCCB-left's clear channel warped into gated-left with
-//             T = T_gl_cl⁻¹ = X⁻¹ (the nominal calibration, not the PoseNet's refinement), compared with the short
-//             passive gated capture (one channel each: the two sensors see different spectra, the clear channel
-//             and the passive NIR capture are the closest pair), for the cross-spectral modalities. The depth
-//             consistency term needs a second predicted view and is not computed.
-// Every term compares TrainBatch::clean (un-jittered) images; the network reads TrainBatch::input.
+//   gated_rccb_loss(model, batch, run, gating, multimodal) -> StepLoss {total, terms}
+// L = c1·L_reproj + c2·L_recon + c3·L_lidar (docs/NETWORK.md, "Losses in the library") for the configured target
+// camera t (gated-left, gated-right, rccb-left or rccb-right: the one view a forward predicts). Notation: the
+// target image grid is t's own images (the gated crop for gated cameras, resolution_ratio = r × it for RCCB ones),
+// the target grid is the network's output, st × the target image grid (st = s = 3 for a gated target with
+// full_resolution, else 1); z_t is the predicted depth brought to the target image grid by an st×st area mean (as
+// inference does); T_gl_x is camera x's pose in gated-left (identity, T_gl_gr, T_gl_cl, T_gl_cr) and
+// T_t_x = T_gl_t⁻¹·T_gl_x; K_x the sample's intrinsics of x (the right camera's, or the left one's when a layout
+// gives one K per pair). Every term reads TrainBatch::clean (un-jittered) images; the network reads TrainBatch::input.
+//   L_lidar   lidar_sequence_loss over every intermediate disparity on the target grid, against f_t·b_t / z of
+//             the accumulated (lidar_dense) or sparse LiDAR by losses.lidar (f_t: the target grid's focal length,
+//             b_t the baseline the network's depth uses). The LiDAR maps are on the gated-left grid; for another
+//             target they are forward-splatted with a z-buffer (geometry::reproject_depth_zbuffer, no gradient)
+//             into t at the gated resolution (K_t scaled by 1/r), so every LiDAR pixel lands on one pixel as in
+//             gated-left; then every LiDAR pixel is nearest-upsampled to the r·st × r·st target pixels it covers,
+//             masked by its validity (where it landed) and the crop's padding;
+//   L_recon   reconstruction_loss(albedo, ambient, z_t, t's measured slices, t's short passive capture, the
+//             dataset's GatingConfig, crop mask) on the gated grid, for gated targets with the albedo head and
+//             c2 > 0 (an RCCB target's depth is not on a gated grid: check_trainable refuses c2 > 0 there);
+//   L_reproj  within t's pair (where the modality reads it): the other camera's images warped into t with z_t and
+//             T_o_t (the 3 slices for a gated pair, the R, C, B channels for the RCCB pair); across (cross-spectral
+//             modalities): the other modality's camera on t's side, one channel each (the RCCB clear channel and
+//             the short passive gated capture: the two sensors see different spectra, these are the closest pair),
+//             with the network's refined pose for left targets, X̃ = X·exp(ξ) of the last CSM (X = T_t_o, the CSM's
+//             convention, so the photometric term trains the PoseNet; ξ = 0 in a uni-modal step or without pose
+//             refinement), the nominal T_t_o for right targets (the network's ξ acts in the mirrored frame there).
+//             The depth consistency term needs a second predicted view and is not computed.
 //
 // cs_training: the uni-modal step of the paper's cross-spectral training runs the network with the CSM and PCW off,
-// GatedRCCBStereo::forward(inputs, /*unimodal=*/true): the target pair alone, no RCCB features. The CSM's parameters
-// get no gradient in such a step (the optimizer skips them: gradients are reset to none before each step). Only
-// stereo-rccb-gated has a uni-modal form (rccb-gated has no target pair; the other modalities are uni-modal), and
-// the trainer predicts the gated-left target: unimodal_supported() says so.
+// GatedRCCBStereo::forward(inputs, /*unimodal=*/true): the target pair alone, no features of the other modality. The
+// CSM's parameters get no gradient in such a step (the optimizer skips them: gradients are reset to none before each
+// step). Only stereo-rccb-gated has a uni-modal form (rccb-gated has no target pair; the other modalities are
+// uni-modal): unimodal_supported() says so.
 #include <memory>
 #include <string>
 #include <utility>
@@ -30,6 +40,7 @@
 
 #include "../core/error.hpp"
 #include "../core/tensor.hpp"
+#include "../geometry/reproject_depth.hpp"
 #include "../geometry/se3.hpp"
 #include "../imaging/gating.hpp"
 #include "../losses/gated_reconstruction.hpp"
@@ -54,11 +65,22 @@ struct StepLoss {
 
 // The names of gated_rccb_loss's terms, in order.
 inline std::vector<std::string> gated_rccb_term_names() {
-  return {"loss", "reproj", "reproj_gated", "reproj_cross", "recon", "recon_slices", "recon_ambient", "lidar"};
+  return {"loss", "reproj", "reproj_pair", "reproj_cross", "recon", "recon_slices", "recon_ambient", "lidar"};
 }
 
 inline bool unimodal_supported(const models::GatedRCCBConfig& c) {
-  return c.modality == models::Modality::StereoRccbGated && c.target == models::Camera::GatedLeft;
+  return c.modality == models::Modality::StereoRccbGated;
+}
+
+// What the trainer cannot train, as a gatedrccb::Error naming the key (called once before a run starts).
+inline void check_trainable(const RunConfig& run) {
+  if (run.model.name != ModelKind::GatedRCCB) return;
+  const models::GatedRCCBConfig& mc = run.model.gated_rccb;
+  check(models::is_gated(mc.target) || run.losses.c2 == 0, "train", "losses.c2 = ", run.losses.c2,
+        " (the gated reconstruction) needs a gated target: the reconstruction compares the slices on the gated grid, ",
+        "and the ", models::to_string(mc.target), " prediction is not on it; set losses.c2 = 0 or target gated-left");
+  check(run.losses.c2 == 0 || mc.albedo_head, "train", "losses.c2 = ", run.losses.c2,
+        " needs the albedo head (model.gated_rccb.albedo_head = true) or losses.c2 = 0");
 }
 
 namespace detail {
@@ -81,64 +103,177 @@ inline Tensor<float> gt_disparity(const Tensor<float>& depth, const Tensor<float
 
 inline Tensor<float> channel4(const Tensor<float>& x, int64_t c) { return narrow(x, 1, c, 1).contiguous(); }
 
+// One camera of a collated clean batch, as the losses see it (the images undefined where the sample has none; K
+// and the pose are required).
+struct CameraView {
+  models::Camera cam = models::Camera::GatedLeft;
+  Tensor<float> image;    // what the within-pair term compares: 3 slices (gated) or R, C, B (RCCB), N×3×H×W
+  Tensor<float> mono;     // what the cross term compares: the short passive capture (gated) or C (RCCB), N×1×H×W
+  Tensor<float> passive;  // gated only: the short passive capture for L_recon (= mono)
+  Tensor<float> K;        // N×3×3 at the camera's image resolution
+  Tensor<float> T_gl;     // N×4×4 or 1×4×4, the camera's pose in gated-left
+  int64_t ratio = 1;      // its image resolution over the gated grid
+};
+
+inline CameraView camera_view(const data::Sample<float>& c, models::Camera cam, int64_t ratio) {
+  const char* op = "gated_rccb_loss";
+  using models::Camera;
+  const std::string name = models::to_string(cam);
+  auto need = [&](const Tensor<float>& t, const char* field) -> const Tensor<float>& {
+    check(t.defined(), op, "the losses of camera ", name, " need the sample's ", field);
+    return t;
+  };
+  CameraView v;
+  v.cam = cam;
+  switch (cam) {
+    case Camera::GatedLeft:
+    case Camera::GatedRight: {
+      const bool l = cam == Camera::GatedLeft;
+      const Tensor<float>& g = l ? c.gated_left : c.gated_right;
+      if (g.defined()) v.image = narrow(g, 1, 0, 3).contiguous();
+      const Tensor<float>& p = l ? c.passive_left : c.passive_right;
+      if (p.defined()) v.passive = v.mono = channel4(p, 0);
+      v.K = l || !c.K_gated_right.defined() ? need(c.K_gated_left, "K_gated_left") : c.K_gated_right;
+      v.T_gl = l ? geometry::identity_pose<float>(1) : need(c.T_gl_gr, "T_gl_gr");
+      v.ratio = 1;
+      break;
+    }
+    case Camera::RccbLeft:
+    case Camera::RccbRight: {
+      const bool l = cam == Camera::RccbLeft;
+      const Tensor<float>& im = l ? c.rccb_left : c.rccb_right;
+      if (im.defined()) v.image = im.contiguous(), v.mono = channel4(v.image, 1);
+      v.K = l || !c.K_rccb_right.defined() ? need(c.K_rccb_left, "K_rccb_left") : c.K_rccb_right;
+      v.T_gl = need(l ? c.T_gl_cl : c.T_gl_cr, l ? "T_gl_cl" : "T_gl_cr");
+      v.ratio = ratio;
+      break;
+    }
+  }
+  if (v.T_gl.dim() == 2) v.T_gl = unsqueeze(v.T_gl, 0);
+  if (v.K.dim() == 2) v.K = unsqueeze(v.K, 0);
+  return v;
+}
+
+// The other camera of x's rectified pair, and the other modality's camera on x's side.
+inline models::Camera pair_partner(models::Camera x) {
+  using models::Camera;
+  switch (x) {
+    case Camera::GatedLeft: return Camera::GatedRight;
+    case Camera::GatedRight: return Camera::GatedLeft;
+    case Camera::RccbLeft: return Camera::RccbRight;
+    case Camera::RccbRight: return Camera::RccbLeft;
+  }
+  return x;
+}
+inline models::Camera cross_partner(models::Camera x) {
+  using models::Camera;
+  switch (x) {
+    case Camera::GatedLeft: return Camera::RccbLeft;
+    case Camera::GatedRight: return Camera::RccbRight;
+    case Camera::RccbLeft: return Camera::GatedLeft;
+    case Camera::RccbRight: return Camera::GatedRight;
+  }
+  return x;
+}
+
+// The baseline the network's depth z = f·b / d uses for the target (GatedRCCBStereo's make_view).
+inline const Tensor<float>& target_baseline(const models::GatedRCCBConfig& mc, const models::GatedRCCBInputs<float>& in) {
+  const bool rccb_pair = mc.modality == models::Modality::StereoRccbGated || mc.modality == models::Modality::StereoRccb;
+  return !models::is_gated(mc.target) && rccb_pair ? in.baseline_rccb : in.baseline_gated;
+}
+
+// x N×1×h×w nearest-upsampled by k (each pixel covers its k×k block).
+inline Tensor<float> upsample_nearest(const Tensor<float>& x, int64_t k) {
+  return k == 1 ? x : interpolate(x, Int2{x.size(2) * k, x.size(3) * k}, InterpMode::Nearest, false);
+}
+
+// A LiDAR map z (N×1×h×w on the gated-left grid, validity zv) in camera t at the gated resolution (t's intrinsics
+// scaled by 1/ratio; h×w): as it is for gated-left, else forward-splatted with a z-buffer (each LiDAR pixel lands
+// on one pixel, the nearest surface wins). mask = where a value landed ⊙ the crop mask valid_g (N×1×h×w).
+struct TargetLidar {
+  Tensor<float> depth, mask;
+};
+inline TargetLidar lidar_in_target(const data::Sample<float>& c, const Tensor<float>& z, const Tensor<float>& zv,
+                                   const Tensor<float>& valid_g, const CameraView& t) {
+  if (t.cam == models::Camera::GatedLeft) return {z, zv * valid_g};
+  const CameraView gl = camera_view(c, models::Camera::GatedLeft, 1);
+  const Tensor<float> K_dst =
+      t.ratio == 1 ? t.K : models::scale_intrinsics(t.K, 1.0 / double(t.ratio), 1.0 / double(t.ratio));
+  const Tensor<float> T_t_gl = geometry::compose(geometry::inverse(t.T_gl), gl.T_gl);
+  const auto r = geometry::reproject_depth_zbuffer(z * zv, gl.K, K_dst, T_t_gl, Int2{z.size(2), z.size(3)});
+  return {r.depth, r.valid * valid_g};
+}
+
 }  // namespace detail
 
 inline StepLoss gated_rccb_loss(models::GatedRCCBStereo<float>& model, const TrainBatch& b, const RunConfig& run,
                                 const imaging::GatingConfig& gating, bool multimodal) {
   const char* op = "gated_rccb_loss";
   const models::GatedRCCBConfig& mc = run.model.gated_rccb;
-  check(mc.target == models::Camera::GatedLeft, op, "the trainer predicts the target gated-left only; target ",
-        models::to_string(mc.target), " is not supported yet");
+  check_trainable(run);
   const LossConfig& lc = run.losses;
-  const int64_t s = mc.scale();
   const data::Sample<float>& c = b.clean;
   const models::GatedRCCBInputs<float> in = gated_rccb_inputs(b.input, model.config);
-  const models::GatedRCCBOutput<float> out = model.forward(in, !multimodal && unimodal_supported(model.config));
-  const Tensor<float>& valid = b.valid;  // N×1×h×w, gated grid
-  const int64_t h = valid.size(2), w = valid.size(3);
-  const Tensor<float> z_g = s > 1 ? avg_pool2d(out.depth, Int2{s, s}) : out.depth;
-  check(z_g.size(2) == h && z_g.size(3) == w, op, "the predicted depth on the gated grid ", z_g.shape(),
-        " does not match the crop ", valid.shape());
-  const Tensor<float> slices_l = narrow(c.gated_left, 1, 0, 3).contiguous();
+  const bool unimodal = !multimodal && unimodal_supported(model.config);
+  const models::GatedRCCBOutput<float> out = model.forward(in, unimodal);
+  const detail::CameraView tv = detail::camera_view(c, mc.target, mc.resolution_ratio);
+  const int64_t st = models::is_gated(mc.target) ? mc.scale() : 1;  // target grid over the target image grid
+  const Tensor<float>& valid_g = b.valid;                             // N×1×h×w, gated grid
+  const int64_t h = valid_g.size(2), w = valid_g.size(3);
+  const Tensor<float> valid = detail::upsample_nearest(valid_g, tv.ratio);  // on the target image grid
+  const Tensor<float> z_t = st > 1 ? avg_pool2d(out.depth, Int2{st, st}) : out.depth;
+  check(z_t.size(2) == h * tv.ratio && z_t.size(3) == w * tv.ratio, op, "the predicted depth on the ",
+        models::to_string(mc.target), " image grid ", z_t.shape(), " does not match the crop ", valid.shape());
+  auto T_t = [&](const detail::CameraView& x) {  // T_t_x
+    return geometry::compose(geometry::inverse(tv.T_gl), x.T_gl);
+  };
 
   Tensor<float> zero = Tensor<float>::scalar(0.f);
-  Tensor<float> lidar = zero, recon = zero, recon_sl = zero, recon_amb = zero, rep_g = zero, rep_c = zero;
+  Tensor<float> lidar = zero, recon = zero, recon_sl = zero, recon_amb = zero, rep_p = zero, rep_c = zero;
   if (lc.c3 > 0) {
     const bool dense = lc.lidar == LidarKind::Accumulated;
     const Tensor<float>& z = dense ? c.lidar_dense : c.lidar_sparse;
     const Tensor<float>& zv = dense ? c.lidar_dense_valid : c.lidar_sparse_valid;
     check(z.defined() && zv.defined(), op, "losses.lidar = ", to_string(lc.lidar), " needs the sample's ",
           dense ? "lidar_dense" : "lidar_sparse", ", which the dataset does not have");
-    Tensor<float> gt = detail::gt_disparity(z, out.K_target, in.baseline_gated);
-    Tensor<float> mask = zv * valid;
-    if (s > 1) {
-      gt = interpolate(gt, Int2{h * s, w * s}, InterpMode::Nearest, false);
-      mask = interpolate(mask, Int2{h * s, w * s}, InterpMode::Nearest, false);
-    }
-    lidar = losses::lidar_sequence_loss(out.disparities, gt, mask, lc.lidar_gamma);
+    const detail::TargetLidar tl = detail::lidar_in_target(c, z, zv, valid_g, tv);
+    const Tensor<float> K_grid = models::scale_intrinsics(tv.K, double(st), double(st));
+    const int64_t k = tv.ratio * st;
+    const Tensor<float> gt = detail::upsample_nearest(detail::gt_disparity(tl.depth, K_grid,
+                                                                           detail::target_baseline(mc, in)), k);
+    lidar = losses::lidar_sequence_loss(out.disparities, gt, detail::upsample_nearest(tl.mask, k), lc.lidar_gamma);
   }
   if (lc.c2 > 0) {
     check(out.albedo.defined(), op, "losses.c2 > 0 needs the albedo head");
-    const auto r = losses::reconstruction_loss_terms(out.albedo, out.ambient, z_g, slices_l,
-                                                     detail::channel4(c.passive_left, 0), gating, valid);
+    check(tv.image.defined() && tv.passive.defined(), op, "losses.c2 > 0 needs the sample's slices and passive ",
+          "capture of ", models::to_string(mc.target));
+    const auto r = losses::reconstruction_loss_terms(out.albedo, out.ambient, z_t, tv.image, tv.passive, gating, valid);
     recon = r.total, recon_sl = r.slices, recon_amb = r.ambient;
   }
   if (lc.c1 > 0) {
-    const bool gated_pair = mc.modality == models::Modality::StereoRccbGated ||
-                            mc.modality == models::Modality::StereoGated;
-    if (gated_pair)
-      rep_g = losses::reprojection_loss(slices_l, narrow(c.gated_right, 1, 0, 3).contiguous(), z_g, in.K_gated,
-                                        c.K_gated_right.defined() ? c.K_gated_right : in.K_gated,
-                                        geometry::inverse(c.T_gl_gr.contiguous()), valid);
-    if (mc.cross_spectral())
-      rep_c = losses::reprojection_loss(detail::channel4(c.passive_left, 0), detail::channel4(c.rccb_left, 1), z_g,
-                                        in.K_gated, c.K_rccb_left, geometry::inverse(c.T_gl_cl.contiguous()), valid);
+    using models::Modality;
+    const bool gated_pair = mc.modality == Modality::StereoRccbGated || mc.modality == Modality::StereoGated;
+    const bool rccb_pair = mc.modality == Modality::StereoRccbGated || mc.modality == Modality::StereoRccb;
+    if (models::is_gated(mc.target) ? gated_pair : rccb_pair) {
+      const detail::CameraView o = detail::camera_view(c, detail::pair_partner(mc.target), mc.resolution_ratio);
+      check(tv.image.defined() && o.image.defined(), op, "the within-pair term needs the images of ",
+            models::to_string(mc.target), " and ", models::to_string(o.cam));
+      rep_p = losses::reprojection_loss(tv.image, o.image, z_t, tv.K, o.K, geometry::inverse(T_t(o)), valid);
+    }
+    if (mc.cross_spectral()) {
+      const detail::CameraView o = detail::camera_view(c, detail::cross_partner(mc.target), mc.resolution_ratio);
+      check(tv.mono.defined() && o.mono.defined(), op, "the cross-modal term needs the passive gated capture (",
+            "passive_left / passive_right), which the sample does not have");
+      Tensor<float> X = T_t(o);  // T_t_o: the other camera's points into the target's frame (the CSM's X)
+      if (!models::is_right(mc.target) && out.xi.defined()) X = geometry::compose(X, geometry::se3_exp(out.xi));
+      rep_c = losses::reprojection_loss(tv.mono, o.mono, z_t, tv.K, o.K, geometry::inverse(X), valid);
+    }
   }
-  const Tensor<float> reproj = rep_g + rep_c;
+  const Tensor<float> reproj = rep_p + rep_c;
   StepLoss L;
   L.total = reproj * float(lc.c1) + recon * float(lc.c2) + lidar * float(lc.c3);
   auto v = [](const Tensor<float>& t) { return double(t.detach().item()); };
-  L.terms = {{"loss", v(L.total)},    {"reproj", v(reproj)},         {"reproj_gated", v(rep_g)},
+  L.terms = {{"loss", v(L.total)},    {"reproj", v(reproj)},         {"reproj_pair", v(rep_p)},
              {"reproj_cross", v(rep_c)}, {"recon", v(recon)},        {"recon_slices", v(recon_sl)},
              {"recon_ambient", v(recon_amb)}, {"lidar", v(lidar)}};
   return L;

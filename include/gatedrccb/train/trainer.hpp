@@ -7,7 +7,8 @@
 // and the checkpoints of train/checkpoint.hpp: ckpt-<step> (the last options.keep_last of them), `last` (a copy of
 // the newest: DIR/last.safetensors + DIR/last.json load as a model) and `best` (the lowest validation RMSE).
 //
-// One optimizer step: grad_accum_steps micro-batches of data.batch samples each (train_data.hpp), the loss of the
+// One optimizer step: grad_accum_steps micro-batches of data.batch samples each (train_data.hpp, made ahead by
+// data.num_workers loader threads up to data.prefetch batches, prefetch.hpp), the loss of the
 // model (gated_rccb_step.hpp, crestereo_step.hpp) divided by grad_accum_steps and back-propagated, gradients clipped
 // to optimizer.grad_clip (clip_grad_norm_; 0: the norm is only measured), the optimizer step, the scheduler step.
 // With losses.cs_training, even steps (0-based) are multi-modal and odd steps uni-modal (forward(inputs, unimodal = true)).
@@ -53,6 +54,7 @@
 #include "gated_rccb_files.hpp"
 #include "gated_rccb_step.hpp"
 #include "optim_setup.hpp"
+#include "prefetch.hpp"
 #include "run_config.hpp"
 #include "train_data.hpp"
 #include "train_log.hpp"
@@ -155,10 +157,7 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
       std::fprintf(stderr, "%s\n", s.c_str());
   };
   const bool gated = cfg.model.name == ModelKind::GatedRCCB;
-  if (gated)
-    check(cfg.model.gated_rccb.target == models::Camera::GatedLeft, op, "model.gated_rccb.target = ",
-          models::to_string(cfg.model.gated_rccb.target), ": the trainer predicts the target gated-left only (other ",
-          "targets are not supported yet, docs/TRAINING.md)");
+  check_trainable(cfg);
   std::filesystem::create_directories(o.out);
   const std::string dir = o.out, config_path = dir + "/config.json";
 
@@ -203,8 +202,6 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
                             {a.right_shift, "right_shift"}, {a.occlusion, "occlusion"}})
       if (on) off += (off.empty() ? "" : ", ") + std::string(name);
     if (!off.empty()) log("train: data.augment " + off + " not implemented yet: ignored (photometric and crop only)");
-    if (cfg.data.num_workers > 0 || cfg.data.prefetch > 0)
-      log("train: data.num_workers / prefetch: frames are read on the training thread (no loader threads yet)");
   }
   if (gated && cfg.losses.cs_training && !unimodal_supported(cfg.model.gated_rccb))
     log("train: losses.cs_training: modality " + std::string(models::to_string(cfg.model.gated_rccb.modality)) +
@@ -309,6 +306,8 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     plot_loss_curves(dir + "/loss_curves.png", names, rows);
   };
 
+  // The loader starts at the consumed position (a resumed run's too); what it made ahead is dropped at the end.
+  BatchPrefetcher loader(frames, cfg, st.data_position, cfg.data.num_workers, cfg.data.prefetch);
   while (st.step < end) {
     const auto t0 = std::chrono::steady_clock::now();
     written = false;
@@ -318,7 +317,7 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     std::vector<double> sums(names.size(), 0.0);
     const int64_t accum = cfg.optimizer.grad_accum_steps;
     for (int64_t k = 0; k < accum; ++k) {
-      const TrainBatch b = make_train_batch(frames, cfg, st.data_position, cfg.data.batch);
+      const TrainBatch b = loader.next();
       st.data_position += cfg.data.batch;
       StepLoss L = gated ? gated_rccb_loss(*grccb, b, cfg, frames.gating(), !uni) : crestereo_loss(*cre, b, cfg);
       (accum == 1 ? L.total : L.total * (1.f / float(accum))).backward();
@@ -331,7 +330,8 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     sched->step();
     ++st.step;
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    check(st.data_position == st.step * per_step, op, "internal: data position ", st.data_position, " at step ", st.step);
+    check(st.data_position == st.step * per_step && loader.position() == st.data_position, op,
+          "internal: data position ", st.data_position, " (loader ", loader.position(), ") at step ", st.step);
 
     StepRecord rec;
     rec.step = st.step, rec.total_steps = total, rec.end_step = end, rec.lr = lr, rec.grad_norm = gn;

@@ -1,0 +1,176 @@
+// The Gated-RCCB loss for every target camera (include/gatedrccb/train/gated_rccb_step.hpp):
+//   - the LiDAR of gated-left splatted into gated-right and into RCCB-left lands where the rig's geometry puts it
+//     (a fronto-parallel plane, hand-computed shifts: the columns left uncovered are those on the far side);
+//   - through camera_view, the RCCB pair's reprojection term is lower with the depth of the scene than with a
+//     depth 0.7× or 1.4× it (the poses and intrinsics are wired the right way round);
+//   - one loss on a simulated batch for targets gated-right, rccb-left and rccb-right (and stereo-rccb's rccb-left)
+//     has every term it should have, finite and positive, and its backward reaches the parameters;
+//   - an RCCB target with the gated reconstruction on is refused, naming losses.c2.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <gatedrccb/core/generator.hpp>
+#include <gatedrccb/core/parallel.hpp>
+#include <gatedrccb/data/collate.hpp>
+#include <gatedrccb/geometry/se3.hpp>
+#include <gatedrccb/losses/reprojection.hpp>
+#include <gatedrccb/train/gated_rccb_step.hpp>
+#include <gatedrccb/train/train_data.hpp>
+
+#include "train_fixture.hpp"
+
+namespace gr = gatedrccb;
+namespace tr = gatedrccb::train;
+namespace md = gatedrccb::models;
+using gr::Tensor;
+using namespace traintest;
+
+namespace {
+
+Tensor<float> K_of(double f, double cx, double cy) {
+  return Tensor<float>::from_vector({1, 3, 3}, {float(f), 0.f, float(cx), 0.f, float(f), float(cy), 0.f, 0.f, 1.f});
+}
+Tensor<float> translate_x(double b) {
+  Tensor<float> T = gr::geometry::identity_pose<float>(1);
+  T.data()[3] = float(b);
+  return T;
+}
+
+// A 1-sample batch of a plane at z metres in front of gated-left (h×w gated, K_gated f = 50 px), a gated pair with
+// baseline b_g and an RCCB-left camera at x = x_c in gated-left at 3× the resolution.
+gr::data::Sample<float> plane(int64_t h, int64_t w, double z, double b_g, double x_c) {
+  gr::data::Sample<float> s;
+  s.K_gated_left = K_of(50, 0.5 * (w - 1), 0.5 * (h - 1));
+  s.K_rccb_left = gr::models::scale_intrinsics(s.K_gated_left, 3, 3);
+  s.T_gl_gr = translate_x(b_g);
+  s.T_gl_cl = translate_x(x_c);
+  s.lidar_dense = Tensor<float>::full({1, 1, h, w}, float(z));
+  s.lidar_dense_valid = Tensor<float>::ones({1, 1, h, w});
+  return s;
+}
+
+int64_t covered_in_column(const Tensor<float>& mask, int64_t x) {
+  int64_t n = 0;
+  for (int64_t y = 0; y < mask.size(2); ++y) n += mask.data()[y * mask.size(3) + x] > 0 ? 1 : 0;
+  return n;
+}
+
+}  // namespace
+
+TEST_CASE("lidar_in_target: a plane's LiDAR lands shifted by f·b/z in gated-right and by f·x_c/z in RCCB-left") {
+  const int64_t h = 8, w = 12;
+  // f·b/z = 50·0.4/10 = 2 px: gated-left pixel u lands at u − 2 in gated-right (the right camera sits at +b), so
+  // gated-right's last two columns see nothing of the left view; RCCB-left at x = −0.2 m: u + 1 px at the gated
+  // resolution, so its first column is uncovered.
+  const gr::data::Sample<float> s = plane(h, w, 10.0, 0.4, -0.2);
+  const Tensor<float> valid = Tensor<float>::ones({1, 1, h, w});
+  for (auto cam : {md::Camera::GatedRight, md::Camera::RccbLeft}) {
+    const std::string name = md::to_string(cam);
+    CAPTURE(name);
+    const auto v = tr::detail::camera_view(s, cam, 3);
+    const auto t = tr::detail::lidar_in_target(s, s.lidar_dense, s.lidar_dense_valid, valid, v);
+    REQUIRE(t.depth.shape() == gr::Shape{1, 1, h, w});
+    for (int64_t x = 0; x < w; ++x) {
+      const bool uncovered = cam == md::Camera::GatedRight ? x >= w - 2 : x == 0;
+      CAPTURE(x);
+      CHECK(covered_in_column(t.mask, x) == (uncovered ? 0 : h));
+    }
+    for (int64_t i = 0; i < t.depth.numel(); ++i)
+      if (t.mask.data()[i] > 0) CHECK(t.depth.data()[i] == doctest::Approx(10.0).epsilon(1e-6));
+  }
+  // The crop mask removes what it covers.
+  Tensor<float> crop = Tensor<float>::ones({1, 1, h, w});
+  for (int64_t y = 0; y < h; ++y) crop.data()[y * w + 5] = 0.f;
+  const auto v = tr::detail::camera_view(s, md::Camera::GatedRight, 3);
+  CHECK(covered_in_column(tr::detail::lidar_in_target(s, s.lidar_dense, s.lidar_dense_valid, crop, v).mask, 5) == 0);
+}
+
+TEST_CASE("camera_view: the RCCB pair's reprojection is lowest at the scene's depth") {
+  const tr::TrainFrames frames(dataset(4), "train");
+  const gr::data::Sample<float> s = gr::data::collate(std::vector<gr::data::Sample<float>>{frames.get(0)});
+  const auto cl = tr::detail::camera_view(s, md::Camera::RccbLeft, 3);
+  const auto cr = tr::detail::camera_view(s, md::Camera::RccbRight, 3);
+  // The scene's depth in RCCB-left: the exact gated-left depth splatted there, nearest-upsampled 3×.
+  const Tensor<float> valid = Tensor<float>::ones(s.depth_left.shape());
+  const Tensor<float> dv = gr::clamp_max(gr::clamp_min(s.depth_left * 1e6f, 0.f), 1.f);
+  const auto z = tr::detail::lidar_in_target(s, s.depth_left, dv, valid, cl);
+  const Tensor<float> z3 = tr::detail::upsample_nearest(z.depth, 3), m3 = tr::detail::upsample_nearest(z.mask, 3);
+  const Tensor<float> T_cr_cl = gr::geometry::compose(gr::geometry::inverse(cr.T_gl), cl.T_gl);
+  auto loss = [&](float k) {
+    return double(gr::losses::reprojection_loss(cl.image, cr.image, z3 * k, cl.K, cr.K, T_cr_cl, m3).item());
+  };
+  const double at = loss(1.f), near = loss(0.7f), far = loss(1.4f);
+  MESSAGE("RCCB pair L_p at 0.7x / 1x / 1.4x the depth: " << near << " / " << at << " / " << far);
+  CHECK(at < near);
+  CHECK(at < far);
+}
+
+TEST_CASE("gated_rccb_loss: targets gated-right, rccb-left, rccb-right give their terms and gradients") {
+  gr::set_num_threads(2);
+  const tr::TrainFrames frames(dataset(4), "train");
+  struct Case {
+    md::Modality modality;
+    md::Camera target;
+    bool pair, cross, recon;
+  };
+  for (const Case& k : {Case{md::Modality::StereoRccbGated, md::Camera::GatedRight, true, true, true},
+                        Case{md::Modality::StereoRccbGated, md::Camera::RccbLeft, true, true, false},
+                        Case{md::Modality::StereoRccbGated, md::Camera::RccbRight, true, true, false},
+                        Case{md::Modality::StereoRccb, md::Camera::RccbLeft, true, false, false},
+                        Case{md::Modality::RccbGated, md::Camera::RccbLeft, false, true, false}}) {
+    const std::string name = std::string(md::to_string(k.modality)) + " -> " + md::to_string(k.target);
+    CAPTURE(name);
+    tr::RunConfig c = tiny(1);
+    auto& g = c.model.gated_rccb;
+    g.modality = k.modality;
+    g.target = k.target;
+    if (!md::is_gated(k.target)) c.losses.c2 = 0;
+    if (k.modality != md::Modality::StereoRccbGated && k.modality != md::Modality::RccbGated) {
+      g.full_resolution = g.pose_refinement = g.attention_fusion = false;
+    }
+    if (k.modality == md::Modality::StereoRccb) g.albedo_head = false, c.losses.cs_training = false;
+    c.validate();
+    gr::Generator gen(11);
+    md::GatedRCCBStereo<float> model(g, gen);
+    model.train();
+    const tr::TrainBatch b = tr::make_train_batch(frames, c, 0, 1);
+    const tr::StepLoss L = tr::gated_rccb_loss(model, b, c, frames.gating(), true);
+    auto term = [&](const std::string& n) {
+      for (const auto& t : L.terms)
+        if (t.first == n) return t.second;
+      FAIL("no term " << n);
+      return 0.0;
+    };
+    for (const auto& t : L.terms) CHECK_MESSAGE(std::isfinite(t.second), t.first);
+    CHECK(term("lidar") > 0);
+    CHECK((term("reproj_pair") > 0) == k.pair);
+    CHECK((term("reproj_cross") > 0) == k.cross);
+    CHECK((term("recon") > 0) == k.recon);
+    L.total.backward();
+    int64_t with_grad = 0, finite = 0;
+    for (auto& p : model.named_parameters()) {
+      const Tensor<float> gp = p.second.grad();
+      if (!gp.defined()) continue;
+      ++with_grad;
+      bool ok = true;
+      for (float e : gp.contiguous().to_vector()) ok = ok && std::isfinite(e);
+      finite += ok ? 1 : 0;
+    }
+    CHECK(with_grad > 0);
+    CHECK(finite == with_grad);
+  }
+}
+
+TEST_CASE("check_trainable: an RCCB target with the gated reconstruction on is refused") {
+  tr::RunConfig c = tiny(1);
+  c.model.gated_rccb.target = md::Camera::RccbLeft;
+  c.losses.c2 = 1;
+  const std::string e = error_of([&] { tr::check_trainable(c); });
+  CHECK(contains(e, "losses.c2"));
+  CHECK(contains(e, "gated target"));
+  c.losses.c2 = 0;
+  CHECK(error_of([&] { tr::check_trainable(c); }).empty());
+}
