@@ -8,4 +8,5 @@
 #include "data/gating_json.hpp"
 #include "data/own_layout.hpp"
 #include "data/own_layout_writer.hpp"
+#include "data/plain_stereo.hpp"
 #include "data/sample.hpp"
