@@ -5,6 +5,9 @@
 // ground truth of a dataset in this project's layout (data/own_layout.hpp), the Gated2Depth layout or the Gated
 // Stereo layout (data/gated2depth.hpp, data/gated_stereo.hpp; --layout, default: detected). Prints the Markdown
 // tables shaped like the paper's Tables 1 and 2, writes them to --markdown, and the JSON report to --out.
+// Disparity mode (eval_disparity.hpp): when --dataset is plain stereo data (a .txt list or a folder with left/ and
+// right/, data/plain_stereo.hpp; or --layout plain), --pred holds one disparity per id (<id>.npy, .pfm or KITTI
+// .png × 256) and the command reports EPE, bad-1/2/3 and D1-all (eval/disparity_metrics.hpp) instead.
 #include <sys/stat.h>
 
 #include <cstdio>
@@ -19,6 +22,7 @@
 #include <gatedrccb/eval/report_json.hpp>
 
 #include "commands.hpp"
+#include "eval_disparity.hpp"
 
 namespace {
 
@@ -81,6 +85,8 @@ std::string detect_layout(const std::string& root) {
 }
 
 int run_eval(const EvalOptions& o) {
+  if (o.layout == "plain" || (o.layout == "auto" && gr::data::is_plain_stereo(o.dataset)))
+    return gatedrccb_cli::run_disparity_eval({o.dataset, o.pred, o.out, o.markdown, o.method, o.no_frames});
   std::string layout = o.layout == "auto" ? detect_layout(o.dataset) : o.layout;
   std::vector<ev::EvalItem> items;
   if (layout == "own")
@@ -90,7 +96,7 @@ int run_eval(const EvalOptions& o) {
   else if (layout == "gatedstereo")
     items = gated_stereo_items(o.dataset, o.split);
   else
-    gr::fail("eval", "unknown --layout '", layout, "' (own, gated2depth, gatedstereo)");
+    gr::fail("eval", "unknown --layout '", layout, "' (own, gated2depth, gatedstereo, plain)");
   if (items.empty()) gr::fail("eval", "split '", o.split, "' of ", o.dataset, " lists no frames");
 
   ev::Report rep(ev::paper_specs(o.g2d));
@@ -141,17 +147,25 @@ int run_eval(const EvalOptions& o) {
   return 0;
 }
 
-gatedrccb_cli::Registrar reg({"eval", "Depth metrics of predictions against a dataset's LiDAR ground truth (paper Tables 1-2)",
+gatedrccb_cli::Registrar reg({"eval", "Depth metrics of predictions against a dataset's LiDAR ground truth (paper Tables 1-2); "
+                                      "on plain stereo data, disparity metrics (EPE, bad-1/2/3, D1-all)",
                               [](CLI::App& sub) -> std::function<int()> {
                                 auto o = std::make_shared<EvalOptions>();
-                                sub.add_option("--dataset", o->dataset, "dataset root")->required();
-                                sub.add_option("--pred", o->pred, "folder of <id>.npy (float32 m) or <id>.png (16-bit, m x 256)")
+                                sub.add_option("--dataset", o->dataset,
+                                               "dataset root; plain stereo data (a .txt list, or a folder with left/ "
+                                               "and right/) selects the disparity mode")
                                     ->required();
-                                sub.add_option("--split", o->split, "split name (test: test_day + test_night)")
+                                sub.add_option("--pred", o->pred,
+                                               "folder of <id>.npy (float32 m) or <id>.png (16-bit, m x 256); disparity "
+                                               "mode: <id>.npy (float32 px), <id>.pfm or <id>.png (16-bit, px x 256)")
+                                    ->required();
+                                sub.add_option("--split", o->split,
+                                               "split name (test: test_day + test_night; not used in disparity mode)")
                                     ->capture_default_str();
                                 sub.add_option("--out", o->out, "JSON report to write");
                                 sub.add_option("--markdown", o->markdown, "Markdown tables to write");
-                                sub.add_option("--layout", o->layout, "dataset layout: auto, own, gated2depth, gatedstereo")
+                                sub.add_option("--layout", o->layout,
+                                               "dataset layout: auto, own, gated2depth, gatedstereo, plain")
                                     ->capture_default_str();
                                 sub.add_option("--method", o->method, "method name in the tables")->capture_default_str();
                                 sub.add_option("--modality", o->modality, "modality column of Table 1");
