@@ -1,6 +1,7 @@
 #pragma once
 // Umbrella of the train/ layer: the run configuration and its presets, the network's inputs from a Sample, the
 // model files (weights + config JSON) (needs the I/O libraries: nlohmann_json, the gatedrccb::io target).
+#include "train/augment.hpp"
 #include "train/checkpoint.hpp"
 #include "train/crestereo_step.hpp"
 #include "train/gated_rccb_files.hpp"

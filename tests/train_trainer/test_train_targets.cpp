@@ -5,7 +5,9 @@
 //     depth 0.7× or 1.4× it (the poses and intrinsics are wired the right way round);
 //   - one loss on a simulated batch for targets gated-right, rccb-left and rccb-right (and stereo-rccb's rccb-left)
 //     has every term it should have, finite and positive, and its backward reaches the parameters;
-//   - an RCCB target with the gated reconstruction on is refused, naming losses.c2.
+//   - an RCCB target with the gated reconstruction on is refused, naming losses.c2;
+//   - CREStereo's augmentations (augment.hpp) as make_train_batch applies them: the right input only, batches
+//     collate, deterministic per position; the Gated-RCCB model refuses them.
 #include <doctest/doctest.h>
 
 #include <cmath>
@@ -173,4 +175,43 @@ TEST_CASE("check_trainable: an RCCB target with the gated reconstruction on is r
   CHECK(contains(e, "gated target"));
   c.losses.c2 = 0;
   CHECK(error_of([&] { tr::check_trainable(c); }).empty());
+}
+
+TEST_CASE("make_train_batch: CREStereo's augmentations change the right input only, and the batches collate") {
+  tr::RunConfig c = tr::run_config_preset("crestereo");
+  c.data.crop = {32, 64};
+  c.data.batch = 2;
+  c.data.augment = {true, false, true, true, true};  // flip, (no photometric), scale, right_shift, occlusion
+  c.data.split = "train";
+  c.validate();
+  const tr::TrainFrames frames(dataset(4), "train");
+  int64_t changed = 0, unchanged = 0;
+  for (int64_t pos = 0; pos < 16; pos += 2) {
+    const tr::TrainBatch b = tr::make_train_batch(frames, c, pos, 2);
+    REQUIRE(b.input.gated_left.dim() == 4);
+    CHECK(b.input.gated_left.size(0) == 2);
+    CHECK(b.input.gated_left.size(2) == 32);
+    CHECK(b.input.gated_left.size(3) == 64);
+    CHECK(b.input.gated_left.to_vector() == b.clean.gated_left.to_vector());
+    CHECK_FALSE(b.clean.lidar_dense.defined());  // dropped with the flip on, from every sample
+    const Tensor<float> ri = b.input.gated_right.contiguous(), rc = b.clean.gated_right.contiguous();
+    const int64_t per = ri.numel() / 2;
+    for (int64_t n = 0; n < 2; ++n) {
+      bool same = true;
+      for (int64_t i = 0; i < per; ++i) same = same && ri.data()[n * per + i] == rc.data()[n * per + i];
+      (same ? unchanged : changed) += 1;
+    }
+  }
+  MESSAGE(changed << " of 16 right inputs jittered or occluded");
+  CHECK(changed > 0);
+  CHECK(unchanged > 0);
+  // The same positions give the same bits (the randomness is the position's).
+  CHECK(tr::make_train_batch(frames, c, 6, 2).input.gated_right.to_vector() ==
+        tr::make_train_batch(frames, c, 6, 2).input.gated_right.to_vector());
+  // Gated-RCCB refuses them.
+  tr::RunConfig g = tiny(1);
+  g.data.augment.flip = true;
+  const std::string e = error_of([&] { g.validate(); });
+  CHECK(contains(e, "data.augment.flip"));
+  CHECK(contains(e, "crestereo"));
 }

@@ -5,8 +5,8 @@
 //   make_scheduler(cfg, optimizer) -> the schedule over cfg.schedule.steps optimizer steps:
 //     onecycle:  optim::OneCycleLR(lr, steps, pct_start = warmup / steps), cos annealing, PyTorch's defaults
 //                (div_factor 25, final_div_factor 1e4, the momentum / β1 cycled between 0.85 and 0.95);
-//     piecewise: LambdaLR with λ(s) = s / warmup for s < warmup, 1 up to decay_from, then linear to
-//                final_lr_ratio at `steps` (CREStereo's recipe);
+//     piecewise: LambdaLR with λ(s) = m + (1 − m)·s / warmup for s < warmup (m = final_lr_ratio), 1 up to
+//                decay_from, then linear to m at `steps` (CREStereo's recipe: its warm-up starts at m, not 0);
 //     constant:  LambdaLR with the linear warm-up, then 1.
 //   schedule_factor(cfg.schedule, s): that λ (piecewise and constant).
 // Resuming sets the scheduler's epoch to the step (LRScheduler::set_last_epoch), which recomputes the same values.
@@ -47,7 +47,11 @@ std::unique_ptr<optim::Optimizer<T>> make_optimizer(const OptimizerConfig& o, st
 
 inline double schedule_factor(const ScheduleConfig& s, int64_t step) {
   const double t = double(step);
-  if (s.warmup > 0 && step < s.warmup) return t / double(s.warmup);
+  if (s.warmup > 0 && step < s.warmup) {
+    // CREStereo's warm-up starts at m = final_lr_ratio of the base rate (never at 0: a first step at lr 0 is lost).
+    const double m = s.name == ScheduleKind::Piecewise ? s.final_lr_ratio : 0.0;
+    return m + (1.0 - m) * t / double(s.warmup);
+  }
   if (s.name == ScheduleKind::Constant || step <= s.decay_from) return 1.0;
   const double span = double(std::max<int64_t>(1, s.steps - s.decay_from));
   const double f = std::min(1.0, (t - double(s.decay_from)) / span);

@@ -540,6 +540,13 @@ inline void RunConfig::validate(const std::string& where) const {
   req(data.batch >= 1, "data.batch", "must be >= 1, got ", data.batch);
   req(data.num_workers >= 0, "data.num_workers", "must be >= 0, got ", data.num_workers);
   req(data.prefetch >= 0, "data.prefetch", "must be >= 0, got ", data.prefetch);
+  if (gated)
+    for (auto [on, key] : {std::pair<bool, const char*>{data.augment.flip, "data.augment.flip"},
+                           {data.augment.scale, "data.augment.scale"},
+                           {data.augment.right_shift, "data.augment.right_shift"},
+                           {data.augment.occlusion, "data.augment.occlusion"}})
+      req(!on, key, "is one of CREStereo's supervised augmentations, for model crestereo only (the Gated-RCCB ",
+          "losses compare the images as the cameras took them and need the left-view LiDAR); set it false");
 
   const LossConfig& l = losses;
   req(l.c1 >= 0, "losses.c1", "must be >= 0, got ", l.c1);

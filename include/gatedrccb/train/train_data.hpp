@@ -22,8 +22,14 @@
 // Photometric jitter (augment.photometric) changes TrainBatch::input only; TrainBatch::clean keeps the measured
 // images that the losses compare: the gated images (slices and passive, both views) get one common gain in
 // [0.8, 1.2] (their intensity ratios carry depth), the RCCB pair one gamma, contrast and brightness each in
-// [0.8, 1.2], clipped to [0, 1]. The other augmentations of AugmentConfig are not implemented yet (the trainer says
-// so once; docs/TRAINING.md).
+// [0.8, 1.2], clipped to [0, 1]. Model crestereo's supervised augmentations (augment.hpp, docs/TRAINING.md
+// "Augmentation"), in CREStereo's order: flip (mirror-swap of the pair where right-view ground truth exists; the
+// left-only fields are dropped from every sample when it is on, so the batch collates), scale (a random rescale
+// by U(lo', 1) with lo' = max(0.6, crop / frame), so the rescaled frame still holds the crop), then the crop, the
+// photometric jitter, right_shift (the right input image rotated by U(−0.1°, 0.1°) and shifted by U(−2, 2) rows,
+// edge-padded so no black rows enter the crop, p = 0.5) and occlusion (a rectangle of the right input image filled
+// with its mean colour, half-sizes scaled to the crop, p = 0.5); the last two change TrainBatch::input only. The
+// Gated-RCCB model refuses them (RunConfig::validate).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -39,6 +45,7 @@
 #include "../data/sample.hpp"
 #include "../imaging/gating.hpp"
 #include "../io/atomic_file.hpp"
+#include "augment.hpp"
 #include "run_config.hpp"
 
 namespace gatedrccb::train {
@@ -232,8 +239,29 @@ inline TrainBatch make_train_batch(const TrainFrames& frames, const RunConfig& c
     const int64_t idx = sample_index(frames.size(), cfg.seed, pos);
     Generator gen = Generator(cfg.seed, kAugmentStream).split(uint64_t(pos));
     Tensor<float> valid;
-    data::Sample<float> c = crop_sample(frames.get(idx), cfg, ratio, gen, &b.plan, &valid);
-    input.push_back(cfg.data.augment.photometric ? jitter_sample(c, gen) : c);
+    const AugmentConfig& aug = cfg.data.augment;
+    const bool cre = cfg.model.name == ModelKind::CREStereo;
+    data::Sample<float> f = frames.get(idx);
+    if (cre && aug.flip) {
+      drop_left_only_fields(f);
+      flip_swap(f, gen);
+    }
+    if (cre && aug.scale) {
+      const Tensor<float>& ref = f.image_left.defined() ? f.image_left : f.gated_left;
+      check(ref.defined() && ref.dim() == 3, "make_train_batch", "augment.scale: the sample has no image to scale");
+      const double lo = std::max({0.6, double(cfg.data.crop[0]) / double(ref.size(1)),
+                                  double(cfg.data.crop[1]) / double(ref.size(2))});
+      if (lo < 1.0) random_rescale(f, gen, lo, 1.0);
+    }
+    data::Sample<float> c = crop_sample(f, cfg, ratio, gen, &b.plan, &valid);
+    data::Sample<float> in = aug.photometric ? jitter_sample(c, gen) : c;
+    if (cre && aug.right_shift)
+      right_rectification_jitter(crestereo_right_image(in), gen, 0.5, 0.1, 2.0, PaddingMode::Border);
+    if (cre && aug.occlusion) {
+      const HalfSizeRange r = occlusion_half_range(b.plan.input_h, b.plan.input_w);
+      occlude_right(crestereo_right_image(in), gen, 0.5, r.lo, r.hi);
+    }
+    input.push_back(std::move(in));
     clean.push_back(std::move(c));
     valids.push_back(valid);
     b.frames.push_back(idx);

@@ -195,14 +195,6 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
   const TrainFrames val(o.dataset, cfg.data.val_split);
   if (val.size() == 0 && cfg.intervals.validate > 0)
     log("train: validation split '" + cfg.data.val_split + "' of " + o.dataset + " is empty or missing: no validation");
-  {
-    const AugmentConfig& a = cfg.data.augment;
-    std::string off;
-    for (auto [on, name] : {std::pair<bool, const char*>{a.flip, "flip"}, {a.scale, "scale"},
-                            {a.right_shift, "right_shift"}, {a.occlusion, "occlusion"}})
-      if (on) off += (off.empty() ? "" : ", ") + std::string(name);
-    if (!off.empty()) log("train: data.augment " + off + " not implemented yet: ignored (photometric and crop only)");
-  }
   if (gated && cfg.losses.cs_training && !unimodal_supported(cfg.model.gated_rccb))
     log("train: losses.cs_training: modality " + std::string(models::to_string(cfg.model.gated_rccb.modality)) +
         " has no uni-modal form the model can run; every step is multi-modal");
