@@ -11,13 +11,16 @@
 //     change no number of a run.
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
 
+#include <gatedrccb/core/generator.hpp>
 #include <gatedrccb/core/parallel.hpp>
+#include <gatedrccb/io/image.hpp>
 #include <gatedrccb/io/atomic_file.hpp>
 #include <gatedrccb/train/prefetch.hpp>
 #include <gatedrccb/train/trainer.hpp>
@@ -175,4 +178,70 @@ TEST_CASE("train_run: loader threads change no number (2 workers, prefetch 2 aga
   CHECK(a.losses == b.losses);
   CHECK(gr::io::read_file_bytes(tmp("loader0") + "/last.optim.safetensors") ==
         gr::io::read_file_bytes(tmp("loader2") + "/last.optim.safetensors"));
+}
+
+namespace {
+
+// Plain stereo data (data/plain_stereo.hpp, folder form) of `n` frames 64×96: a random texture, the right image the
+// left shifted by d = 2 px (right(x) = left(x + 2)), KITTI PNG16 disparity 2·256 where the shift is defined.
+std::string plain_stereo_dataset(int64_t n) {
+  const std::string root = tmp("plain");
+  for (const char* d : {"/left", "/right", "/disp"}) fs::create_directories(root + d);
+  gr::Generator g(3);
+  const int64_t H = 64, W = 96;
+  for (int64_t f = 0; f < n; ++f) {
+    std::vector<float> l(size_t(3 * H * W)), r(l.size()), d(size_t(H * W), 0.f);
+    for (auto& v : l) v = float(g.randint(256));  // save_png8 takes 0..255
+    for (int64_t c = 0; c < 3; ++c)
+      for (int64_t y = 0; y < H; ++y)
+        for (int64_t x = 0; x < W; ++x)
+          r[size_t((c * H + y) * W + x)] = l[size_t((c * H + y) * W + std::min(W - 1, x + 2))];
+    for (int64_t y = 0; y < H; ++y)
+      for (int64_t x = 2; x < W; ++x) d[size_t(y * W + x)] = 2.f * 256.f;  // KITTI: disparity × 256
+    const std::string id = "f" + std::to_string(f);
+    gr::io::save_png8(root + "/left/" + id + ".png", gr::Tensor<float>::from_vector({3, H, W}, l));
+    gr::io::save_png8(root + "/right/" + id + ".png", gr::Tensor<float>::from_vector({3, H, W}, r));
+    gr::io::save_png16(root + "/disp/" + id + ".png", gr::Tensor<float>::from_vector({1, H, W}, d));
+  }
+  return root;
+}
+
+}  // namespace
+
+TEST_CASE("train_run: CREStereo on plain stereo data, validated with EPE, bad-N and D1-all") {
+  gr::set_num_threads(2);
+  tr::RunConfig c = tr::run_config_preset("crestereo");
+  auto& m = c.model.crestereo;
+  m.stem_channels = 8;
+  m.layer_channels = {8, 8, 16};
+  m.feature_channels = 16;
+  m.attention_heads = 2;
+  c.model.iters = 2;
+  c.data.crop = {32, 64};
+  c.data.val_split = "train";  // the whole dataset (no val.txt beside it)
+  c.schedule.steps = 4;
+  c.schedule.warmup = 1;
+  c.schedule.decay_from = 2;
+  c.intervals = {0, 0, 2};
+  c.validate();
+  tr::TrainOptions o = options(tmp("plain-run"));
+  o.dataset = plain_stereo_dataset(3);
+  const tr::TrainResult r = tr::train_run(c, o);
+  CHECK(r.finished);
+  REQUIRE(r.losses.size() == 4);
+  for (double l : r.losses) CHECK(std::isfinite(l));
+  const auto lines = gr::io::read_text_lines(o.out + "/val.csv");
+  REQUIRE(lines.size() == 3);
+  CHECK(contains(lines[0], "epe,bad1,bad2,bad3,d1_all"));
+  CHECK(contains(lines[1], "2,3,"));  // step 2, 3 frames
+  CHECK(tr::load_checkpoint_state(o.out, "best").best_step > 0);
+  // Gated-RCCB does not train on it.
+  tr::TrainOptions og = options(tmp("plain-gated"));
+  og.dataset = o.dataset;
+  const std::string e = error_of([&] { tr::train_run(tiny(1), og); });
+  CHECK(contains(e, "plain stereo data"));
+  // A val.txt beside the folder's left/ right/ is the validation split.
+  gr::io::write_file_atomic(o.dataset + "/val.txt", std::string("left/f0.png right/f0.png disp/f0.png\n"));
+  CHECK(tr::TrainFrames(o.dataset, "val").size() == 1);
+  CHECK(tr::TrainFrames(o.dataset, "test").size() == 0);
 }

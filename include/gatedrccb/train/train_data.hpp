@@ -5,7 +5,8 @@
 //   resolve_split(root, name) -> ids: splits/<name>.txt, or <name>_day.txt + <name>_night.txt (the simulator writes
 //     train_day/train_night, ...); a name with neither is an empty split (validation is then skipped).
 //   TrainFrames(root, name): the frames of a split with the dataset's calibration and gating configuration
-//     (calib.json "extra.gating", data/gating_json.hpp; the defaults when there is none).
+//     (calib.json "extra.gating", data/gating_json.hpp; the defaults when there is none); or of plain stereo data
+//     (plain_stereo_split below), for model crestereo.
 //   sample_index(frames, seed, position): the frame of the position-th sample drawn: epoch e = position / n walks a
 //     permutation of the n frames (Fisher–Yates from Generator(seed, kOrderStream).split(e)), so the order depends
 //     only on the seed and the position and a resumed run needs nothing but the position to continue it.
@@ -33,6 +34,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -42,6 +44,7 @@
 #include "../data/collate.hpp"
 #include "../data/gating_json.hpp"
 #include "../data/own_layout.hpp"
+#include "../data/plain_stereo.hpp"
 #include "../data/sample.hpp"
 #include "../imaging/gating.hpp"
 #include "../io/atomic_file.hpp"
@@ -67,12 +70,33 @@ inline std::vector<std::string> resolve_split(const std::string& root, const std
   return ids;
 }
 
+// Plain stereo data (data/plain_stereo.hpp: a list file, or a folder with left/ right/ [disp/]) for model
+// crestereo: split `name` is the list file <folder>/<name>.txt when it exists (the folder of a list-file dataset),
+// else the whole dataset for "train" and "all", else empty (so validation is skipped unless a <val_split>.txt is
+// there).
+inline std::vector<data::PlainStereoEntry> plain_stereo_split(const std::string& root, const std::string& name) {
+  const bool list = io::file_exists(root);
+  const std::string dir = list ? std::filesystem::path(root).parent_path().string() : root;
+  const std::string file = (dir.empty() ? std::string(".") : dir) + "/" + name + ".txt";
+  if (io::file_exists(file) && std::filesystem::path(file) != std::filesystem::path(root))
+    return data::list_plain_stereo(file);
+  if (name == "train" || name == "all") return data::list_plain_stereo(root);
+  return {};
+}
+
 class TrainFrames {
  public:
   TrainFrames(std::string root, const std::string& split) : root_(std::move(root)), split_(split) {
+    if (data::is_plain_stereo(root_)) {
+      plain_ = true;
+      entries_ = plain_stereo_split(root_, split);
+      for (const auto& e : entries_) ids_.push_back(e.id);
+      return;
+    }
     check(io::file_exists(root_ + "/splits/all.txt") || io::file_exists(root_ + "/splits/" + split + ".txt") ||
               io::file_exists(root_ + "/splits/" + split + "_day.txt"),
-          "train", root_, ": not a dataset in this project's layout (no splits/all.txt; `gatedrccb simulate` writes one)");
+          "train", root_, ": not a dataset in this project's layout (no splits/all.txt; `gatedrccb simulate` writes ",
+          "one) nor plain stereo data (a list file, or a folder with left/ and right/)");
     ids_ = resolve_split(root_, split);
     const std::string cp = data::calibration_path(root_);
     if (io::file_exists(cp)) {
@@ -86,15 +110,19 @@ class TrainFrames {
   const std::string& root() const { return root_; }
   const std::string& split() const { return split_; }
   bool has_calibration() const { return has_calib_; }
+  bool plain_stereo() const { return plain_; }
   const imaging::GatingConfig& gating() const { return gating_; }
   data::Sample<float> get(int64_t i) const {
     check(i >= 0 && i < size(), "TrainFrames::get", "index ", i, " out of range for ", size(), " frames");
+    if (plain_) return data::read_plain_stereo(entries_[size_t(i)]);
     return data::read_frame(root_, ids_[size_t(i)], has_calib_ ? &calib_ : nullptr);
   }
 
  private:
   std::string root_, split_;
   std::vector<std::string> ids_;
+  std::vector<data::PlainStereoEntry> entries_;  // plain stereo data
+  bool plain_ = false;
   io::Calibration calib_;
   bool has_calib_ = false;
   imaging::GatingConfig gating_ = imaging::GatingConfig::defaults();

@@ -5,7 +5,8 @@
 // train.csv (a header, then one line per completed optimizer step: the step, every loss term, [modal,] lr, the
 // gradient norm before clipping, the step's seconds), val.csv and val.json (one row per validation), loss_curves.png,
 // and the checkpoints of train/checkpoint.hpp: ckpt-<step> (the last options.keep_last of them), `last` (a copy of
-// the newest: DIR/last.safetensors + DIR/last.json load as a model) and `best` (the lowest validation RMSE).
+// the newest: DIR/last.safetensors + DIR/last.json load as a model) and `best` (the lowest validation RMSE, or EPE on
+// plain stereo data).
 //
 // One optimizer step: grad_accum_steps micro-batches of data.batch samples each (train_data.hpp, made ahead by
 // data.num_workers loader threads up to data.prefetch batches, prefetch.hpp), the loss of the
@@ -192,6 +193,8 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
   const TrainFrames frames(o.dataset, cfg.data.split);
   check(frames.size() >= cfg.data.batch, op, "split '", cfg.data.split, "' of ", o.dataset, " has ", frames.size(),
         " frame", frames.size() == 1 ? "" : "s", ", fewer than one batch (data.batch = ", cfg.data.batch, ")");
+  check(!(gated && frames.plain_stereo()), op, o.dataset, " is plain stereo data (data/plain_stereo.hpp), which only ",
+        "model crestereo trains on; model gated-rccb needs a dataset in this project's layout");
   const TrainFrames val(o.dataset, cfg.data.val_split);
   if (val.size() == 0 && cfg.intervals.validate > 0)
     log("train: validation split '" + cfg.data.val_split + "' of " + o.dataset + " is empty or missing: no validation");
@@ -232,7 +235,11 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
   if (gated) header.push_back("modal");
   for (const char* h : {"lr", "grad_norm", "seconds"}) header.push_back(h);
   CsvLog train_csv(dir + "/train.csv", header);
-  CsvLog val_csv(dir + "/val.csv", {"step", "frames", "range", "rmse", "mae", "ard", "delta1", "delta2", "delta3"});
+  CsvLog val_csv(dir + "/val.csv", val.plain_stereo() ? std::vector<std::string>{"step", "frames", "pixels", "epe", "bad1",
+                                                                                 "bad2", "bad3", "d1_all"}
+                                                      : std::vector<std::string>{"step", "frames", "range", "rmse",
+                                                                                 "mae", "ard", "delta1", "delta2",
+                                                                                 "delta3"});
   if (o.resume) {
     st = load_checkpoint_state(dir, o.resume_from);
     const std::string base = dir + "/" + o.resume_from;
@@ -351,19 +358,35 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     bool best = false;
     if (cfg.intervals.validate > 0 && st.step % cfg.intervals.validate == 0 && val.size() > 0) {
       const ValidationResult v = gated ? validate_gated_rccb(*grccb, val, cfg) : validate_crestereo(*cre, val, cfg);
-      const eval::Metrics& m = v.metrics;
-      val_csv.append({std::to_string(st.step), std::to_string(v.frames), v.range, csv_number(m.rmse),
-                      csv_number(m.mae), csv_number(m.ard), csv_number(m.delta1), csv_number(m.delta2),
-                      csv_number(m.delta3)});
       auto num = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(); };
-      val_json.push_back({{"step", st.step}, {"frames", v.frames}, {"range", v.range}, {"rmse", num(m.rmse)},
-                          {"mae", num(m.mae)}, {"ard", num(m.ard)}, {"delta1", num(m.delta1)},
-                          {"delta2", num(m.delta2)}, {"delta3", num(m.delta3)}});
+      double score = 0;  // lower is better: RMSE [m], or EPE [px] on plain stereo data
+      std::string what;
+      if (v.disparity) {
+        const eval::DisparityMetrics& m = v.disp;
+        val_csv.append({std::to_string(st.step), std::to_string(v.frames), std::to_string(m.pixels),
+                        csv_number(m.epe), csv_number(m.bad1), csv_number(m.bad2), csv_number(m.bad3),
+                        csv_number(m.d1_all)});
+        val_json.push_back({{"step", st.step}, {"frames", v.frames}, {"pixels", m.pixels}, {"epe", num(m.epe)},
+                            {"bad1", num(m.bad1)}, {"bad2", num(m.bad2)}, {"bad3", num(m.bad3)},
+                            {"d1_all", num(m.d1_all)}});
+        log("train: validation at step " + std::to_string(st.step) + ": " + std::to_string(v.frames) + " frames, EPE " +
+            csv_number(m.epe) + " px, bad-3 " + csv_number(m.bad3) + " %, D1-all " + csv_number(m.d1_all) + " %");
+        score = m.epe, what = "epe";
+      } else {
+        const eval::Metrics& m = v.metrics;
+        val_csv.append({std::to_string(st.step), std::to_string(v.frames), v.range, csv_number(m.rmse),
+                        csv_number(m.mae), csv_number(m.ard), csv_number(m.delta1), csv_number(m.delta2),
+                        csv_number(m.delta3)});
+        val_json.push_back({{"step", st.step}, {"frames", v.frames}, {"range", v.range}, {"rmse", num(m.rmse)},
+                            {"mae", num(m.mae)}, {"ard", num(m.ard)}, {"delta1", num(m.delta1)},
+                            {"delta2", num(m.delta2)}, {"delta3", num(m.delta3)}});
+        log("train: validation at step " + std::to_string(st.step) + ": " + std::to_string(v.frames) + " frames, " +
+            v.range + " RMSE " + csv_number(m.rmse) + " m, MAE " + csv_number(m.mae) + " m");
+        score = m.rmse, what = "rmse " + v.range;
+      }
       io::save_json(dir + "/val.json", val_json, op);
-      log("train: validation at step " + std::to_string(st.step) + ": " + std::to_string(v.frames) + " frames, " +
-          v.range + " RMSE " + csv_number(m.rmse) + " m, MAE " + csv_number(m.mae) + " m");
-      if (std::isfinite(m.rmse) && !(m.rmse >= st.best_value)) {
-        st.best_metric = "rmse " + v.range, st.best_value = m.rmse, st.best_step = st.step;
+      if (std::isfinite(score) && !(score >= st.best_value)) {
+        st.best_metric = what, st.best_value = score, st.best_step = st.step;
         best = true;
       }
     }

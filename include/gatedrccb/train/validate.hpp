@@ -5,11 +5,14 @@
 // 0–160 m (the paper's ranges); the mean over frames (eval's MetricsMean).
 //   validate_gated_rccb(model, frames, run) / validate_crestereo(model, frames, run) -> ValidationResult
 // Gated-RCCB: gated_rccb_infer_gated_left (area downsampling of the s× target). CREStereo: the pair of
-// crestereo_pair padded to a multiple of 32 by edge replication, the disparity cropped back, z = f·b / max(d, 0.01).
+// crestereo_pair padded to a multiple of 32 by edge replication, the disparity cropped back, z = f·b / max(d, 0.01);
+// on plain stereo data (TrainFrames::plain_stereo) the disparity itself is scored against disparity_left (EPE,
+// bad-1/2/3, D1-all; ValidationResult::disparity).
 // The model is put back into training mode afterwards.
 #include <string>
 
 #include "../core/autograd.hpp"
+#include "../eval/disparity_metrics.hpp"
 #include "../eval/metrics.hpp"
 #include "../models/crestereo.hpp"
 #include "../models/gated_rccb_infer.hpp"
@@ -25,6 +28,9 @@ struct ValidationResult {
   eval::Metrics metrics;  // means over the frames with ground truth
   std::string range;      // the range's name, e.g. "0-220m"
   int64_t frames = 0;     // frames scored
+  // Plain stereo data (crestereo): the disparity metrics instead (EPE, bad-1/2/3, D1-all, eval/disparity_metrics.hpp).
+  bool disparity = false;
+  eval::DisparityMetrics disp;
 };
 
 namespace detail {
@@ -73,6 +79,9 @@ inline ValidationResult validate_crestereo(models::CREStereo<float>& model, cons
   eval::MetricsMean mean;
   ValidationResult r;
   r.range = range.name;
+  eval::DisparityMetricsMean dmean;
+  r.disparity = frames.plain_stereo();
+  if (r.disparity) r.range = "disparity";
   for (int64_t i = 0; i < frames.size(); ++i) {
     const data::Sample<float> s = data::collate(std::vector<data::Sample<float>>{frames.get(i)});
     auto [l, rt] = crestereo_pair(s);
@@ -84,6 +93,14 @@ inline ValidationResult validate_crestereo(models::CREStereo<float>& model, cons
     }
     const std::vector<Tensor<float>> p = model.forward(l, rt, run.model.iters);
     const Tensor<float> d = narrow(narrow(narrow(p.back(), 1, 0, 1), 2, 0, H), 3, 0, W).contiguous();
+    if (r.disparity) {
+      check(s.disparity_left.defined(), "validate", "frame ", s.ids.empty() ? std::string("?") : s.ids[0],
+            " of the validation split has no disparity ground truth");
+      dmean.add(eval::disparity_metrics(reshape(d, {1, H, W}), reshape(s.disparity_left, {1, H, W}),
+                                        reshape(s.disparity_valid, {1, H, W})));
+      ++r.frames;
+      continue;
+    }
     check(s.K_gated_left.defined() && s.T_gl_gr.defined(), "validate", "crestereo validation needs calib.json");
     const double f = s.K_gated_left.contiguous().data()[0], b = s.T_gl_gr.contiguous().data()[3];
     std::vector<float> z = d.to_vector();
@@ -93,6 +110,7 @@ inline ValidationResult validate_crestereo(models::CREStereo<float>& model, cons
     ++r.frames;
   }
   r.metrics = mean.mean();
+  if (r.disparity) r.disp = dmean.mean();
   return r;
 }
 
