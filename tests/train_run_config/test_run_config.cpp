@@ -98,8 +98,9 @@ train::RunConfig every_field_changed() {
   c.data.batch = 3;
   c.data.num_workers = 0;
   c.data.prefetch = 5;
-  c.data.augment = {true, false, true, true, true};
-  c.losses = {0.3, 0, 2.5, 0.85, 0.7, 192, false, train::LidarKind::Sparse};
+  c.data.augment = {false, false, false, false, false};  // the other four are crestereo's (below)
+  c.losses = {0.3, 0, 2.5, 0.85, 0.7, 192, false, train::LidarKind::Sparse,
+              {gatedrccb::models::Camera::RccbLeft, gatedrccb::models::Camera::GatedLeft}};
   c.optimizer.name = train::OptimizerKind::SGD;
   c.optimizer.lr = 1.0 / 3.0;  // not a short decimal: the text must round-trip the double exactly
   c.optimizer.weight_decay = 2e-5;
@@ -148,6 +149,7 @@ TEST_CASE("run_config: a configuration with every field changed round-trips (eac
   s.model.name = train::ModelKind::CREStereo;
   s.model.crestereo = {16, {8, 16, 24}, 48, 2, {{3, 3, 2}}, 0.75, 3, 3};
   s.model.iters = 7;
+  s.data.augment = {true, false, true, true, true};
   s.losses.c1 = s.losses.c2 = 0;
   s.losses.cs_training = false;
   REQUIRE_NOTHROW(s.validate());

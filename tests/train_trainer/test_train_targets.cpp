@@ -6,6 +6,8 @@
 //   - one loss on a simulated batch for targets gated-right, rccb-left and rccb-right (and stereo-rccb's rccb-left)
 //     has every term it should have, finite and positive, and its backward reaches the parameters;
 //   - an RCCB target with the gated reconstruction on is refused, naming losses.c2;
+//   - forward(inputs, unimodal, target) of one model equals a model built for that target (same weights);
+//   - several views average their terms and add the depth consistency of partner views; bad views are refused;
 //   - CREStereo's augmentations (augment.hpp) as make_train_batch applies them: the right input only, batches
 //     collate, deterministic per position; the Gated-RCCB model refuses them.
 #include <doctest/doctest.h>
@@ -172,7 +174,10 @@ TEST_CASE("check_trainable: an RCCB target with the gated reconstruction on is r
   c.losses.c2 = 1;
   const std::string e = error_of([&] { tr::check_trainable(c); });
   CHECK(contains(e, "losses.c2"));
-  CHECK(contains(e, "gated target"));
+  CHECK(contains(e, "gated view"));
+  c.losses.views = {md::Camera::RccbLeft, md::Camera::GatedLeft};  // a gated view makes the reconstruction possible
+  CHECK(error_of([&] { tr::check_trainable(c); }).empty());
+  c.losses.views = {md::Camera::RccbLeft};
   c.losses.c2 = 0;
   CHECK(error_of([&] { tr::check_trainable(c); }).empty());
 }
@@ -214,4 +219,75 @@ TEST_CASE("make_train_batch: CREStereo's augmentations change the right input on
   const std::string e = error_of([&] { g.validate(); });
   CHECK(contains(e, "data.augment.flip"));
   CHECK(contains(e, "crestereo"));
+}
+
+TEST_CASE("GatedRCCBStereo::forward(target): one model predicts any camera of its modality, as a model built for it") {
+  gr::set_num_threads(2);
+  const tr::TrainFrames frames(dataset(4), "train");
+  tr::RunConfig c = tiny(1);
+  const tr::TrainBatch b = tr::make_train_batch(frames, c, 0, 1);
+  const auto in = tr::gated_rccb_inputs(b.input, c.model.gated_rccb);
+  for (auto cam : {md::Camera::GatedRight, md::Camera::RccbLeft, md::Camera::RccbRight}) {
+    const std::string name = md::to_string(cam);
+    CAPTURE(name);
+    gr::Generator ga(5), gb(5);
+    md::GatedRCCBConfig cb = c.model.gated_rccb;
+    cb.target = cam;
+    md::GatedRCCBStereo<float> a(c.model.gated_rccb, ga), other(cb, gb);
+    a.eval();
+    other.eval();
+    const auto pa = a.forward(in, false, cam), pb = other.forward(in);
+    REQUIRE(pa.depth.shape() == pb.depth.shape());
+    CHECK(pa.depth.to_vector() == pb.depth.to_vector());
+  }
+  md::GatedRCCBConfig mono = c.model.gated_rccb;
+  mono.modality = md::Modality::MonoGated;
+  mono.full_resolution = mono.pose_refinement = mono.attention_fusion = false;
+  gr::Generator g(1);
+  md::GatedRCCBStereo<float> m(mono, g);
+  const std::string e = error_of([&] { m.forward(in, false, md::Camera::RccbLeft); });
+  CHECK(contains(e, "rccb-left"));
+  CHECK(tr::unimodal_view(c.model.gated_rccb, 0) == md::Camera::GatedLeft);
+  CHECK(tr::unimodal_view(c.model.gated_rccb, 1) == md::Camera::RccbLeft);
+  CHECK(tr::unimodal_view(c.model.gated_rccb, 2) == md::Camera::GatedLeft);
+}
+
+TEST_CASE("gated_rccb_loss: several views average their terms and add the depth consistency of partner views") {
+  gr::set_num_threads(2);
+  const tr::TrainFrames frames(dataset(4), "train");
+  tr::RunConfig c = tiny(1);
+  const tr::TrainBatch b = tr::make_train_batch(frames, c, 0, 1);
+  gr::Generator gen(11);
+  md::GatedRCCBStereo<float> model(c.model.gated_rccb, gen);
+  model.train();
+  auto term = [](const tr::StepLoss& L, const std::string& n) {
+    for (const auto& t : L.terms)
+      if (t.first == n) return t.second;
+    return -1.0;
+  };
+  const tr::StepLoss one = tr::gated_rccb_loss(model, b, c, frames.gating(), {md::Camera::GatedLeft}, false);
+  CHECK(term(one, "consistency") == 0.0);
+  const tr::StepLoss three = tr::gated_rccb_loss(
+      model, b, c, frames.gating(), {md::Camera::GatedLeft, md::Camera::GatedRight, md::Camera::RccbLeft}, false);
+  CHECK(term(three, "consistency") > 0.0);
+  CHECK(term(three, "consistency") < 1.0);  // |z − z'| / (z + z') lies in [0, 1)
+  CHECK(term(three, "reproj") == doctest::Approx(term(three, "reproj_pair") + term(three, "reproj_cross") +
+                                                 term(three, "consistency")));
+  // Eval-mode-free check of the averaging: the LiDAR term of three views is the mean of the three single-view terms.
+  double mean = 0;
+  for (auto cam : {md::Camera::GatedLeft, md::Camera::GatedRight, md::Camera::RccbLeft})
+    mean += term(tr::gated_rccb_loss(model, b, c, frames.gating(), {cam}, false), "lidar") / 3;
+  CHECK(term(three, "lidar") == doctest::Approx(mean).epsilon(1e-5));
+  // A view the modality cannot predict, or listed twice, is refused by the configuration.
+  tr::RunConfig v = c;
+  v.losses.views = {md::Camera::GatedLeft, md::Camera::GatedLeft};
+  CHECK(contains(error_of([&] { v.validate(); }), "twice"));
+  v.model.gated_rccb.modality = md::Modality::StereoGated;
+  v.model.gated_rccb.full_resolution = v.model.gated_rccb.pose_refinement = false;
+  v.model.gated_rccb.attention_fusion = false;
+  v.losses.cs_training = false;
+  v.losses.views = {md::Camera::RccbLeft};
+  const std::string e = error_of([&] { v.validate(); });
+  CHECK(contains(e, "losses.views"));
+  CHECK(contains(e, "rccb-left"));
 }

@@ -102,6 +102,11 @@ TEST_CASE("train_run: stop by SIGTERM at step 2, resume, and get bitwise the wei
   const auto lines = gr::io::read_text_lines(b.out + "/train.csv");
   CHECK(lines.size() == 5);
   CHECK(contains(lines[0], "step,loss,reproj"));
+  // cs_training: multi-modal, the target's modality alone, multi-modal, the other modality alone.
+  CHECK(contains(lines[1], ",multi,"));
+  CHECK(contains(lines[2], ",uni-gated,"));
+  CHECK(contains(lines[3], ",multi,"));
+  CHECK(contains(lines[4], ",uni-rccb,"));
 
   // A changed configuration is refused (before anything is written).
   tr::RunConfig d = c;

@@ -40,6 +40,7 @@
 // the modality reads), update_block, self_att_fn and cross_att_fn (target pair), conv_offset_16 and conv_offset_8
 // (all but mono-gated), csm (cross-spectral modalities), mono_corr (mono-gated), albedo_head (with the head).
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -126,18 +127,27 @@ class GatedRCCBStereo : public nn::Module<T> {
 
   // unimodal: the target modality alone (no CSM, no PCW: the uni-modal steps of cross-spectral training,
   // docs/NETWORK.md); only for stereo-rccb-gated (rccb-gated has no target pair to match, the other modalities are
-  // uni-modal already).
-  GatedRCCBOutput<T> forward(const GatedRCCBInputs<T>& in, bool unimodal = false) {
+  // uni-modal already). target: predict this camera instead of config.target (the modules do not depend on the
+  // target, so one model predicts any camera its modality reads: the trainer's other views and the uni-modal steps
+  // of the other modality); a camera the modality cannot predict is the error GatedRCCBConfig::validate gives.
+  GatedRCCBOutput<T> forward(const GatedRCCBInputs<T>& in, bool unimodal = false,
+                             std::optional<Camera> target = std::nullopt) {
     check(!unimodal || config.modality == Modality::StereoRccbGated, "GatedRCCBStereo::forward",
           "a uni-modal forward needs modality stereo-rccb-gated (a target pair plus the other modality), not ",
           to_string(config.modality));
+    const Camera tgt = target.value_or(config.target);
+    if (tgt != config.target) {
+      GatedRCCBConfig c = config;
+      c.target = tgt;
+      c.validate();
+    }
     const bool training = this->is_training();
     std::unique_ptr<NoGradGuard> no_grad;
     if (!training) no_grad = std::make_unique<NoGradGuard>();
-    View v = make_view(in);
+    View v = make_view(in, tgt);
     const int64_t N = v.tl.size(0), hd = config.hidden_channels();
-    const bool right = is_right(config.target);
-    const bool tgt_gated = is_gated(config.target);
+    const bool right = is_right(tgt);
+    const bool tgt_gated = is_gated(tgt);
     const int64_t st = tgt_gated ? config.scale() : 1;  // target grid over the target image
     const int64_t m = pad_multiple();
     const bool cross = config.cross_spectral() && !unimodal;  // the CSM and PCW run
@@ -293,7 +303,7 @@ class GatedRCCBStereo : public nn::Module<T> {
     Tensor<T> t;               // time offset, N (or 1)
   };
 
-  View make_view(const GatedRCCBInputs<T>& in) const {
+  View make_view(const GatedRCCBInputs<T>& in, Camera target) const {
     const char* op = "GatedRCCBStereo::forward";
     const Modality mod = config.modality;
     const std::string ms = to_string(mod);
@@ -344,11 +354,11 @@ class GatedRCCBStereo : public nn::Module<T> {
     } else {
       v.t = Tensor<T>::zeros({N});
     }
-    const bool tgt_gated = is_gated(config.target);
+    const bool tgt_gated = is_gated(target);
     // The target's own pair first, then the secondary's.
     Tensor<T> gl = in.gated_left, gr = in.gated_right, cl = in.rccb_left, cr = in.rccb_right;
     Tensor<T> Kg = in.K_gated, Kc = in.K_rccb, X = in.X_rccb_to_gated;  // X: rccb → gated
-    if (is_right(config.target)) {
+    if (is_right(target)) {
       // Mirror and swap: the mirrored right camera is the left camera of a rectified pair.
       auto mirror = [](const Tensor<T>& x) { return x.defined() ? flip(x, {3}) : x; };
       if (gated_pair) {

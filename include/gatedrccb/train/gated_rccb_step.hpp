@@ -33,6 +33,7 @@
 // CSM's parameters get no gradient in such a step (the optimizer skips them: gradients are reset to none before each
 // step). Only stereo-rccb-gated has a uni-modal form (rccb-gated has no target pair; the other modalities are
 // uni-modal): unimodal_supported() says so.
+#include <cmath>
 #include <memory>
 #include <string>
 #include <utility>
@@ -65,7 +66,8 @@ struct StepLoss {
 
 // The names of gated_rccb_loss's terms, in order.
 inline std::vector<std::string> gated_rccb_term_names() {
-  return {"loss", "reproj", "reproj_pair", "reproj_cross", "recon", "recon_slices", "recon_ambient", "lidar"};
+  return {"loss",  "reproj",       "reproj_pair",   "reproj_cross", "consistency",
+          "recon", "recon_slices", "recon_ambient", "lidar"};
 }
 
 inline bool unimodal_supported(const models::GatedRCCBConfig& c) {
@@ -73,15 +75,29 @@ inline bool unimodal_supported(const models::GatedRCCBConfig& c) {
 }
 
 // What the trainer cannot train, as a gatedrccb::Error naming the key (called once before a run starts).
+// The cameras a multi-modal step predicts: losses.views, or the model's target alone.
+inline std::vector<models::Camera> step_views(const RunConfig& run) {
+  return run.losses.views.empty() ? std::vector<models::Camera>{run.model.gated_rccb.target} : run.losses.views;
+}
+
+// What the trainer cannot train, as a gatedrccb::Error naming the key (called once before a run starts).
 inline void check_trainable(const RunConfig& run) {
   if (run.model.name != ModelKind::GatedRCCB) return;
   const models::GatedRCCBConfig& mc = run.model.gated_rccb;
-  check(models::is_gated(mc.target) || run.losses.c2 == 0, "train", "losses.c2 = ", run.losses.c2,
-        " (the gated reconstruction) needs a gated target: the reconstruction compares the slices on the gated grid, ",
-        "and the ", models::to_string(mc.target), " prediction is not on it; set losses.c2 = 0 or target gated-left");
+  bool gated_view = false;
+  for (models::Camera v : step_views(run)) gated_view = gated_view || models::is_gated(v);
+  check(gated_view || run.losses.c2 == 0, "train", "losses.c2 = ", run.losses.c2,
+        " (the gated reconstruction) needs a gated view: the reconstruction compares the slices on the gated grid, ",
+        "and the ", models::to_string(mc.target), " prediction is not on it; set losses.c2 = 0, target gated-left, ",
+        "or add a gated camera to losses.views");
   check(run.losses.c2 == 0 || mc.albedo_head, "train", "losses.c2 = ", run.losses.c2,
         " needs the albedo head (model.gated_rccb.albedo_head = true) or losses.c2 = 0");
 }
+
+// The camera the k-th uni-modal step predicts (k = 0, 1, ... over the odd steps of cs_training): the target's
+// modality alone for even k, the other modality alone (the camera on the target's side) for odd k, so that each
+// modality is trained alone in turn (the paper's cross-spectral training).
+inline models::Camera unimodal_view(const models::GatedRCCBConfig& mc, int64_t k);
 
 namespace detail {
 
@@ -175,6 +191,7 @@ inline models::Camera cross_partner(models::Camera x) {
   }
   return x;
 }
+inline bool partners(models::Camera a, models::Camera b) { return b == pair_partner(a) || b == cross_partner(a); }
 
 // The baseline the network's depth z = f·b / d uses for the target (GatedRCCBStereo's make_view).
 inline const Tensor<float>& target_baseline(const models::GatedRCCBConfig& mc, const models::GatedRCCBInputs<float>& in) {
@@ -206,77 +223,154 @@ inline TargetLidar lidar_in_target(const data::Sample<float>& c, const Tensor<fl
 
 }  // namespace detail
 
-inline StepLoss gated_rccb_loss(models::GatedRCCBStereo<float>& model, const TrainBatch& b, const RunConfig& run,
-                                const imaging::GatingConfig& gating, bool multimodal) {
+namespace detail {
+
+// One predicted view's terms (scalars; zero where a term does not apply) and what the consistency term needs.
+struct ViewTerms {
+  Tensor<float> lidar, recon, recon_sl, recon_amb, rep_p, rep_c;
+  bool has_lidar = false, has_recon = false, has_pair = false, has_cross = false;
+  Tensor<float> z;        // the predicted depth on the camera's image grid
+  Tensor<float> valid;    // the crop mask on that grid
+  CameraView view;
+};
+
+inline ViewTerms view_terms(models::GatedRCCBStereo<float>& model, const TrainBatch& b, const RunConfig& run,
+                            const imaging::GatingConfig& gating, const models::GatedRCCBInputs<float>& in,
+                            models::Camera cam, bool unimodal) {
   const char* op = "gated_rccb_loss";
   const models::GatedRCCBConfig& mc = run.model.gated_rccb;
-  check_trainable(run);
   const LossConfig& lc = run.losses;
   const data::Sample<float>& c = b.clean;
-  const models::GatedRCCBInputs<float> in = gated_rccb_inputs(b.input, model.config);
-  const bool unimodal = !multimodal && unimodal_supported(model.config);
-  const models::GatedRCCBOutput<float> out = model.forward(in, unimodal);
-  const detail::CameraView tv = detail::camera_view(c, mc.target, mc.resolution_ratio);
-  const int64_t st = models::is_gated(mc.target) ? mc.scale() : 1;  // target grid over the target image grid
-  const Tensor<float>& valid_g = b.valid;                             // N×1×h×w, gated grid
+  const models::GatedRCCBOutput<float> out = model.forward(in, unimodal, cam);
+  ViewTerms r;
+  r.view = camera_view(c, cam, mc.resolution_ratio);
+  const CameraView& tv = r.view;
+  const int64_t st = models::is_gated(cam) ? mc.scale() : 1;  // target grid over the camera's image grid
+  const Tensor<float>& valid_g = b.valid;                      // N×1×h×w, gated grid
   const int64_t h = valid_g.size(2), w = valid_g.size(3);
-  const Tensor<float> valid = detail::upsample_nearest(valid_g, tv.ratio);  // on the target image grid
-  const Tensor<float> z_t = st > 1 ? avg_pool2d(out.depth, Int2{st, st}) : out.depth;
-  check(z_t.size(2) == h * tv.ratio && z_t.size(3) == w * tv.ratio, op, "the predicted depth on the ",
-        models::to_string(mc.target), " image grid ", z_t.shape(), " does not match the crop ", valid.shape());
-  auto T_t = [&](const detail::CameraView& x) {  // T_t_x
-    return geometry::compose(geometry::inverse(tv.T_gl), x.T_gl);
-  };
-
-  Tensor<float> zero = Tensor<float>::scalar(0.f);
-  Tensor<float> lidar = zero, recon = zero, recon_sl = zero, recon_amb = zero, rep_p = zero, rep_c = zero;
+  r.valid = upsample_nearest(valid_g, tv.ratio);
+  r.z = st > 1 ? avg_pool2d(out.depth, Int2{st, st}) : out.depth;
+  check(r.z.size(2) == h * tv.ratio && r.z.size(3) == w * tv.ratio, op, "the predicted depth on the ",
+        models::to_string(cam), " image grid ", r.z.shape(), " does not match the crop ", r.valid.shape());
+  auto T_t = [&](const CameraView& x) { return geometry::compose(geometry::inverse(tv.T_gl), x.T_gl); };  // T_t_x
+  const Tensor<float> zero = Tensor<float>::scalar(0.f);
+  r.lidar = r.recon = r.recon_sl = r.recon_amb = r.rep_p = r.rep_c = zero;
   if (lc.c3 > 0) {
     const bool dense = lc.lidar == LidarKind::Accumulated;
     const Tensor<float>& z = dense ? c.lidar_dense : c.lidar_sparse;
     const Tensor<float>& zv = dense ? c.lidar_dense_valid : c.lidar_sparse_valid;
     check(z.defined() && zv.defined(), op, "losses.lidar = ", to_string(lc.lidar), " needs the sample's ",
           dense ? "lidar_dense" : "lidar_sparse", ", which the dataset does not have");
-    const detail::TargetLidar tl = detail::lidar_in_target(c, z, zv, valid_g, tv);
+    const TargetLidar tl = lidar_in_target(c, z, zv, valid_g, tv);
     const Tensor<float> K_grid = models::scale_intrinsics(tv.K, double(st), double(st));
     const int64_t k = tv.ratio * st;
-    const Tensor<float> gt = detail::upsample_nearest(detail::gt_disparity(tl.depth, K_grid,
-                                                                           detail::target_baseline(mc, in)), k);
-    lidar = losses::lidar_sequence_loss(out.disparities, gt, detail::upsample_nearest(tl.mask, k), lc.lidar_gamma);
+    models::GatedRCCBConfig vc = mc;
+    vc.target = cam;
+    const Tensor<float> gt = upsample_nearest(gt_disparity(tl.depth, K_grid, target_baseline(vc, in)), k);
+    r.lidar = losses::lidar_sequence_loss(out.disparities, gt, upsample_nearest(tl.mask, k), lc.lidar_gamma);
+    r.has_lidar = true;
   }
-  if (lc.c2 > 0) {
+  if (lc.c2 > 0 && models::is_gated(cam)) {
     check(out.albedo.defined(), op, "losses.c2 > 0 needs the albedo head");
     check(tv.image.defined() && tv.passive.defined(), op, "losses.c2 > 0 needs the sample's slices and passive ",
-          "capture of ", models::to_string(mc.target));
-    const auto r = losses::reconstruction_loss_terms(out.albedo, out.ambient, z_t, tv.image, tv.passive, gating, valid);
-    recon = r.total, recon_sl = r.slices, recon_amb = r.ambient;
+          "capture of ", models::to_string(cam));
+    const auto rt = losses::reconstruction_loss_terms(out.albedo, out.ambient, r.z, tv.image, tv.passive, gating,
+                                                      r.valid);
+    r.recon = rt.total, r.recon_sl = rt.slices, r.recon_amb = rt.ambient;
+    r.has_recon = true;
   }
   if (lc.c1 > 0) {
     using models::Modality;
     const bool gated_pair = mc.modality == Modality::StereoRccbGated || mc.modality == Modality::StereoGated;
     const bool rccb_pair = mc.modality == Modality::StereoRccbGated || mc.modality == Modality::StereoRccb;
-    if (models::is_gated(mc.target) ? gated_pair : rccb_pair) {
-      const detail::CameraView o = detail::camera_view(c, detail::pair_partner(mc.target), mc.resolution_ratio);
+    if (models::is_gated(cam) ? gated_pair : rccb_pair) {
+      const CameraView o = camera_view(c, pair_partner(cam), mc.resolution_ratio);
       check(tv.image.defined() && o.image.defined(), op, "the within-pair term needs the images of ",
-            models::to_string(mc.target), " and ", models::to_string(o.cam));
-      rep_p = losses::reprojection_loss(tv.image, o.image, z_t, tv.K, o.K, geometry::inverse(T_t(o)), valid);
+            models::to_string(cam), " and ", models::to_string(o.cam));
+      r.rep_p = losses::reprojection_loss(tv.image, o.image, r.z, tv.K, o.K, geometry::inverse(T_t(o)), r.valid);
+      r.has_pair = true;
     }
     if (mc.cross_spectral()) {
-      const detail::CameraView o = detail::camera_view(c, detail::cross_partner(mc.target), mc.resolution_ratio);
+      const CameraView o = camera_view(c, cross_partner(cam), mc.resolution_ratio);
       check(tv.mono.defined() && o.mono.defined(), op, "the cross-modal term needs the passive gated capture (",
             "passive_left / passive_right), which the sample does not have");
       Tensor<float> X = T_t(o);  // T_t_o: the other camera's points into the target's frame (the CSM's X)
-      if (!models::is_right(mc.target) && out.xi.defined()) X = geometry::compose(X, geometry::se3_exp(out.xi));
-      rep_c = losses::reprojection_loss(tv.mono, o.mono, z_t, tv.K, o.K, geometry::inverse(X), valid);
+      if (!models::is_right(cam) && out.xi.defined()) X = geometry::compose(X, geometry::se3_exp(out.xi));
+      r.rep_c = losses::reprojection_loss(tv.mono, o.mono, r.z, tv.K, o.K, geometry::inverse(X), r.valid);
+      r.has_cross = true;
     }
   }
-  const Tensor<float> reproj = rep_p + rep_c;
+  return r;
+}
+
+// The mean of the terms that apply (0 when none does).
+inline Tensor<float> mean_of(const std::vector<Tensor<float>>& xs) {
+  if (xs.empty()) return Tensor<float>::scalar(0.f);
+  Tensor<float> s = xs[0];
+  for (size_t i = 1; i < xs.size(); ++i) s = s + xs[i];
+  return xs.size() == 1 ? s : s * (1.f / float(xs.size()));
+}
+
+}  // namespace detail
+
+inline models::Camera unimodal_view(const models::GatedRCCBConfig& mc, int64_t k) {
+  return k % 2 == 0 ? mc.target : detail::cross_partner(mc.target);
+}
+
+// The loss of one micro-batch predicting `views` (one forward each; unimodal: the CSM and PCW off). Each term is
+// the mean over the views it applies to; pairs of predicted views that are partners (a rectified pair, or one side
+// of the rig) add the depth consistency in both directions, and L_reproj = pair + cross + consistency.
+inline StepLoss gated_rccb_loss(models::GatedRCCBStereo<float>& model, const TrainBatch& b, const RunConfig& run,
+                                const imaging::GatingConfig& gating, const std::vector<models::Camera>& views,
+                                bool unimodal) {
+  const char* op = "gated_rccb_loss";
+  check(!views.empty(), op, "no view to predict");
+  const LossConfig& lc = run.losses;
+  const models::GatedRCCBInputs<float> in = gated_rccb_inputs(b.input, model.config);
+  std::vector<detail::ViewTerms> vt;
+  for (models::Camera cam : views) vt.push_back(detail::view_terms(model, b, run, gating, in, cam, unimodal));
+  std::vector<Tensor<float>> lidar, recon, recon_sl, recon_amb, rep_p, rep_c, cons;
+  for (const auto& v : vt) {
+    if (v.has_lidar) lidar.push_back(v.lidar);
+    if (v.has_recon) recon.push_back(v.recon), recon_sl.push_back(v.recon_sl), recon_amb.push_back(v.recon_amb);
+    if (v.has_pair) rep_p.push_back(v.rep_p);
+    if (v.has_cross) rep_c.push_back(v.rep_c);
+  }
+  if (lc.c1 > 0)
+    for (const auto& a : vt)
+      for (const auto& o : vt)
+        if (a.view.cam != o.view.cam && detail::partners(a.view.cam, o.view.cam)) {
+          const Tensor<float> T_o_a = geometry::compose(geometry::inverse(o.view.T_gl), a.view.T_gl);
+          cons.push_back(losses::depth_consistency_loss(a.z, o.z, a.view.K, o.view.K, T_o_a, a.valid));
+        }
+  const Tensor<float> t_lidar = detail::mean_of(lidar), t_recon = detail::mean_of(recon);
+  const Tensor<float> t_pair = detail::mean_of(rep_p), t_cross = detail::mean_of(rep_c), t_cons = detail::mean_of(cons);
+  const Tensor<float> reproj = t_pair + t_cross + t_cons;
   StepLoss L;
-  L.total = reproj * float(lc.c1) + recon * float(lc.c2) + lidar * float(lc.c3);
+  L.total = reproj * float(lc.c1) + t_recon * float(lc.c2) + t_lidar * float(lc.c3);
   auto v = [](const Tensor<float>& t) { return double(t.detach().item()); };
-  L.terms = {{"loss", v(L.total)},    {"reproj", v(reproj)},         {"reproj_pair", v(rep_p)},
-             {"reproj_cross", v(rep_c)}, {"recon", v(recon)},        {"recon_slices", v(recon_sl)},
-             {"recon_ambient", v(recon_amb)}, {"lidar", v(lidar)}};
+  L.terms = {{"loss", v(L.total)},
+             {"reproj", v(reproj)},
+             {"reproj_pair", v(t_pair)},
+             {"reproj_cross", v(t_cross)},
+             {"consistency", v(t_cons)},
+             {"recon", v(t_recon)},
+             {"recon_slices", v(detail::mean_of(recon_sl))},
+             {"recon_ambient", v(detail::mean_of(recon_amb))},
+             {"lidar", v(t_lidar)}};
+  for (const auto& t : L.terms)
+    check(std::isfinite(t.second), op, "term ", t.first, " is not finite (", t.second, ")");
   return L;
+}
+
+// A multi-modal step predicts step_views(run); a uni-modal one (multimodal = false) the model's target alone.
+inline StepLoss gated_rccb_loss(models::GatedRCCBStereo<float>& model, const TrainBatch& b, const RunConfig& run,
+                                const imaging::GatingConfig& gating, bool multimodal) {
+  check_trainable(run);
+  const bool unimodal = !multimodal && unimodal_supported(model.config);
+  return gated_rccb_loss(model, b, run, gating,
+                         unimodal ? std::vector<models::Camera>{run.model.gated_rccb.target} : step_views(run),
+                         unimodal);
 }
 
 }  // namespace gatedrccb::train

@@ -7,7 +7,8 @@
 //          or  { "name": "crestereo", "crestereo": { every models::CREStereoConfig field }, "iters": 10 },
 //     "data": { "split", "val_split", "crop": [h, w], "batch", "num_workers", "prefetch",
 //               "augment": { "flip", "photometric", "scale", "right_shift", "occlusion" } },
-//     "losses": { "c1", "c2", "c3", "lidar_gamma", "sequence_gamma", "max_disparity", "cs_training", "lidar" },
+//     "losses": { "c1", "c2", "c3", "lidar_gamma", "sequence_gamma", "max_disparity", "cs_training", "lidar",
+//                 "views" },
 //     "optimizer": { "name", "lr", "weight_decay", "betas": [b1, b2], "eps", "momentum", "grad_clip",
 //                    "grad_accum_steps" },
 //     "schedule": { "name", "steps", "warmup", "decay_from", "final_lr_ratio" },
@@ -133,6 +134,10 @@ struct LossConfig {
   // multi-modal steps. Table 3's "no CS training" is cs_training false with c1 = c2 = 0 and sparse LiDAR.
   bool cs_training = true;
   LidarKind lidar = LidarKind::Accumulated;  // the ground truth of the supervised term
+  // gated-rccb: the cameras a multi-modal step predicts, one forward each (empty: model.gated_rccb.target alone).
+  // Their losses are averaged over the views, and pairs of predicted views that are a rectified pair or sit on one
+  // side of the rig add the depth-consistency term to L_reproj (docs/TRAINING.md, "What one step predicts").
+  std::vector<models::Camera> views;
 };
 
 struct OptimizerConfig {
@@ -240,6 +245,11 @@ inline nlohmann::json rc_to(const std::vector<CorrelationWindow>& v) {
   for (const auto& w : v) a.push_back({w.rows, w.cols, w.dilation});
   return a;
 }
+inline nlohmann::json rc_to(const std::vector<models::Camera>& v) {
+  nlohmann::json a = nlohmann::json::array();
+  for (models::Camera c : v) a.push_back(models::to_string(c));
+  return a;
+}
 inline nlohmann::json rc_to(nn::AttentionNorm n) { return models::to_string(n); }  // lives in models::, not nn::
 template <class E, class = std::enable_if_t<std::is_enum_v<E>>>
 nlohmann::json rc_to(E e) {
@@ -325,6 +335,12 @@ inline void rc_from(const nlohmann::json& j, const RcIn& in, models::Modality& v
 }
 inline void rc_from(const nlohmann::json& j, const RcIn& in, models::Camera& v) {
   rc_from_enum(j, in, v, models::parse_camera);
+}
+inline void rc_from(const nlohmann::json& j, const RcIn& in, std::vector<models::Camera>& v) {
+  if (!j.is_array()) in.bad("expected an array of camera names, " + rc_got(j));
+  std::vector<models::Camera> r(j.size());
+  for (size_t i = 0; i < j.size(); ++i) rc_from_elem(j, in, i, r[i]);
+  v = std::move(r);
 }
 inline void rc_from(const nlohmann::json& j, const RcIn& in, models::BackboneKind& v) {
   rc_from_enum(j, in, v, models::parse_backbone);
@@ -412,6 +428,7 @@ void visit_fields(LossConfig& c, V& v) {
   v("max_disparity", c.max_disparity);
   v("cs_training", c.cs_training);
   v("lidar", c.lidar);
+  v("views", c.views);
 }
 template <class V>
 void visit_fields(OptimizerConfig& c, V& v) {
@@ -559,6 +576,17 @@ inline void RunConfig::validate(const std::string& where) const {
   req(l.max_disparity > 0, "losses.max_disparity", "must be positive, got ", l.max_disparity);
   if (gated) {
     const models::GatedRCCBConfig& g = model.gated_rccb;
+    for (size_t i = 0; i < l.views.size(); ++i) {
+      models::GatedRCCBConfig v = g;
+      v.target = l.views[i];
+      try {
+        v.validate();
+      } catch (const Error& e) {
+        req(false, "losses.views", "camera ", models::to_string(l.views[i]), ": ", e.what());
+      }
+      for (size_t k = 0; k < i; ++k)
+        req(l.views[k] != l.views[i], "losses.views", "lists ", models::to_string(l.views[i]), " twice");
+    }
     req(!l.cs_training || g.cross_spectral(), "losses.cs_training",
         "the cross-spectral training alternates uni- and multi-modal steps, which needs both camera types "
         "(modality stereo-rccb-gated or rccb-gated); modality ",

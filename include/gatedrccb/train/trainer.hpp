@@ -12,7 +12,9 @@
 // data.num_workers loader threads up to data.prefetch batches, prefetch.hpp), the loss of the
 // model (gated_rccb_step.hpp, crestereo_step.hpp) divided by grad_accum_steps and back-propagated, gradients clipped
 // to optimizer.grad_clip (clip_grad_norm_; 0: the norm is only measured), the optimizer step, the scheduler step.
-// With losses.cs_training, even steps (0-based) are multi-modal and odd steps uni-modal (forward(inputs, unimodal = true)).
+// With losses.cs_training, even steps (0-based) are multi-modal (predicting losses.views, or the target) and odd
+// steps uni-modal (forward(inputs, unimodal = true)), alternately the target's modality and the other one alone
+// (unimodal_view).
 // Gradients are reset to none before every step, so a parameter without gradient in a step is not updated.
 //
 // Stopping: at schedule.steps (the end of the schedule), at options.stop_after (this invocation only), or on
@@ -313,12 +315,15 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     opt->zero_grad(/*set_to_none=*/true);
     model->train();
     const bool uni = gated && cfg.losses.cs_training && st.step % 2 == 1 && unimodal_supported(cfg.model.gated_rccb);
+    const models::Camera uni_view = unimodal_view(cfg.model.gated_rccb, st.step / 2);
     std::vector<double> sums(names.size(), 0.0);
     const int64_t accum = cfg.optimizer.grad_accum_steps;
     for (int64_t k = 0; k < accum; ++k) {
       const TrainBatch b = loader.next();
       st.data_position += cfg.data.batch;
-      StepLoss L = gated ? gated_rccb_loss(*grccb, b, cfg, frames.gating(), !uni) : crestereo_loss(*cre, b, cfg);
+      StepLoss L = !gated ? crestereo_loss(*cre, b, cfg)
+                   : uni  ? gated_rccb_loss(*grccb, b, cfg, frames.gating(), {uni_view}, true)
+                          : gated_rccb_loss(*grccb, b, cfg, frames.gating(), step_views(cfg), false);
       (accum == 1 ? L.total : L.total * (1.f / float(accum))).backward();
       for (size_t i = 0; i < names.size(); ++i) sums[i] += L.terms[i].second / double(accum);
     }
@@ -342,7 +347,7 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
       line.push_back(csv_number(sums[i]));
       row.push_back(sums[i]);
     }
-    if (gated) line.push_back(uni ? "uni" : "multi");
+    if (gated) line.push_back(!uni ? "multi" : models::is_gated(uni_view) ? "uni-gated" : "uni-rccb");
     for (double v : {lr, gn, secs}) line.push_back(csv_number(v));
     train_csv.append(line);
     rows.push_back(row);
