@@ -30,6 +30,7 @@
 #include "ops/activation.hpp"
 #include "ops/arithmetic.hpp"
 #include "ops/attention.hpp"
+#include "ops/checkpoint.hpp"
 #include "ops/compare.hpp"
 #include "ops/conv2d.hpp"
 #include "ops/convex_upsample.hpp"

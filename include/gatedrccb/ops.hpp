@@ -11,6 +11,7 @@
 #include "ops/correlation_reference.hpp"
 #include "ops/creation.hpp"
 #include "ops/dropout.hpp"
+#include "ops/checkpoint.hpp"
 #include "ops/flip.hpp"
 #include "ops/gemm.hpp"
 #include "ops/gemm_avx512.hpp"

@@ -92,6 +92,7 @@ train::RunConfig every_field_changed() {
   g.posenet_downsamples = 4;
   g.min_disparity = 0.0625;
   g.albedo_head = false;
+  c.model.recompute_update = true;
   c.data.split = "train_night";
   c.data.val_split = "val_night";
   c.data.crop = {96, 160};
@@ -154,7 +155,7 @@ TEST_CASE("run_config: a configuration with every field changed round-trips (eac
   s.losses.cs_training = false;
   REQUIRE_NOTHROW(s.validate());
   const json js = train::to_json(s);
-  CHECK(js["model"].size() == 3);  // name, crestereo, iters: no gated_rccb section
+  CHECK(js["model"].size() == 4);  // name, crestereo, iters, recompute_update: no gated_rccb section
   check_same(s, from(json::parse(js.dump())));
 }
 
@@ -362,7 +363,8 @@ TEST_CASE("presets: the JSON is stable (spot checks) and each Table 3 row change
   CHECK(cpu["optimizer"]["name"] == "adamw");
   CHECK(cpu["schedule"]["name"] == "onecycle");
   CHECK(cpu["seed"] == 1);
-  CHECK(cpu["model"].size() == 2);
+  CHECK(cpu["model"].size() == 3);  // name, gated_rccb, recompute_update
+  CHECK(cpu["model"]["recompute_update"] == false);
 
   const json paper = train::to_json(train::run_config_preset("paper"));
   CHECK(paper["model"]["gated_rccb"]["mpvit"] == "small");

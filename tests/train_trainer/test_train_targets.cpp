@@ -8,10 +8,12 @@
 //   - an RCCB target with the gated reconstruction on is refused, naming losses.c2;
 //   - forward(inputs, unimodal, target) of one model equals a model built for that target (same weights);
 //   - several views average their terms and add the depth consistency of partner views; bad views are refused;
+//   - recompute_update (the update block under ops/checkpoint.hpp) gives the same loss and gradients;
 //   - CREStereo's augmentations (augment.hpp) as make_train_batch applies them: the right input only, batches
 //     collate, deterministic per position; the Gated-RCCB model refuses them.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -290,4 +292,51 @@ TEST_CASE("gated_rccb_loss: several views average their terms and add the depth 
   const std::string e = error_of([&] { v.validate(); });
   CHECK(contains(e, "losses.views"));
   CHECK(contains(e, "rccb-left"));
+}
+
+TEST_CASE("recompute_update: the same loss and gradients with the update block recomputed in backward") {
+  gr::set_num_threads(2);
+  const tr::TrainFrames frames(dataset(4), "train");
+  tr::RunConfig c = tiny(1);
+  const tr::TrainBatch b = tr::make_train_batch(frames, c, 0, 1);
+  std::vector<std::vector<float>> grads[2];
+  double loss[2] = {0, 0};
+  for (int r = 0; r < 2; ++r) {
+    gr::Generator gen(11);
+    md::GatedRCCBStereo<float> model(c.model.gated_rccb, gen);
+    model.recompute_update = r == 1;
+    model.train();
+    const tr::StepLoss L = tr::gated_rccb_loss(model, b, c, frames.gating(), true);
+    loss[r] = L.terms[0].second;
+    L.total.backward();
+    for (auto& p : model.named_parameters()) {
+      grads[r].push_back(p.second.grad().defined() ? p.second.grad().contiguous().to_vector() : std::vector<float>{});
+    }
+  }
+  CHECK(loss[0] == loss[1]);  // the forward is the same computation
+  REQUIRE(grads[0].size() == grads[1].size());
+  // Per tensor: the largest difference over the tensor's largest gradient (float sums in another order differ by a
+  // few ulps of the large terms), floored at 1e-4 of the largest gradient of the model: the biases in front of a
+  // normalisation have a gradient that is 0 up to rounding (1e-7 .. 1e-9 here), whose own ratio means nothing.
+  double G = 0;
+  for (const auto& g : grads[0])
+    for (float e : g) G = std::max(G, double(std::abs(e)));
+  double worst = 0;
+  size_t with = 0;
+  for (size_t i = 0; i < grads[0].size(); ++i) {
+    REQUIRE(grads[0][i].size() == grads[1][i].size());
+    with += grads[0][i].empty() ? 0 : 1;
+    double dmax = 0, gmax = 0;
+    for (size_t k = 0; k < grads[0][i].size(); ++k) {
+      dmax = std::max(dmax, std::abs(double(grads[0][i][k]) - grads[1][i][k]));
+      gmax = std::max(gmax, std::abs(double(grads[0][i][k])));
+    }
+    if (!grads[0][i].empty()) worst = std::max(worst, dmax / std::max(gmax, 1e-4 * G));
+  }
+  MESSAGE("largest gradient difference (relative, per tensor): " << worst << ", over " << with
+                                                                 << " parameters with a gradient; largest gradient " << G);
+  CHECK(with > 10);
+  // The summation order of a shared weight's gradient differs, nothing else: ~1e-4 here (a few ulps of the largest
+  // gradients, ~100, summed in another order); a lost or doubled contribution would be of the order of 1.
+  CHECK(worst < 1e-3);
 }

@@ -171,8 +171,15 @@ class CREStereo : public nn::Module<T> {
           return group_correlation(left, right, f, offsets, cascade_window(config.search_schedule, it), config.groups,
                                    mode);
         },
-        emit);
+        emit, recompute_update);
   }
+
+ public:
+  // Training only: recompute each cascade iteration's update block in backward instead of keeping its activations
+  // (run_cascade_level's recompute; the trainer's model.recompute_update). Same results, less memory, more time.
+  bool recompute_update = false;
+
+ private:
   // 2·(x/255) − 1, in PyTorch's order of operations.
   static Tensor<T> normalize(const Tensor<T>& x) { return (x / T(255)) * T(2) - T(1); }
   static Tensor<T> resize(const Tensor<T>& x, int64_t h, int64_t w) {

@@ -120,6 +120,10 @@ class GatedRCCBStereo : public nn::Module<T> {
     if (config.albedo_head) albedo_head = this->register_module("albedo_head", std::make_shared<AlbedoHead<T>>(D, gen));
   }
 
+  // Training only: recompute each cascade iteration's update block in backward instead of keeping its activations
+  // (run_cascade_level's recompute; the trainer's model.recompute_update). Same results, less memory, more time.
+  bool recompute_update = false;
+
   // The multiple every input image is padded to internally.
   int64_t pad_multiple() const { return config.backbone == BackboneKind::MPViT ? 32 : 16; }
   // The number of disparities a training-mode forward returns.
@@ -258,10 +262,12 @@ class GatedRCCBStereo : public nn::Module<T> {
       };
       GATEDRCCB_PROFILE("GatedRCCB.level");
       const int64_t factor = L == 0 ? 4 : L == 1 ? 2 : 1;
-      Tensor<T> u = run_cascade_level(*update_block, training, net, inp, flow, n, correlate,
-                                      [&](const Tensor<T>& up) {
-                                        if (training) emit_pred(up, factor);
-                                      });
+      Tensor<T> u = run_cascade_level(
+          *update_block, training, net, inp, flow, n, correlate,
+          [&](const Tensor<T>& up) {
+            if (training) emit_pred(up, factor);
+          },
+          recompute_update);
       if (L == 2) {
         if (!training) emit_pred(u, 1);
         break;

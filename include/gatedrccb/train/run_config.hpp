@@ -5,6 +5,7 @@
 //   { "version": 1,
 //     "model": { "name": "gated-rccb", "gated_rccb": { every models::GatedRCCBConfig field } }
 //          or  { "name": "crestereo", "crestereo": { every models::CREStereoConfig field }, "iters": 10 },
+//          and in both: "recompute_update": false,
 //     "data": { "split", "val_split", "crop": [h, w], "batch", "num_workers", "prefetch",
 //               "augment": { "flip", "photometric", "scale", "right_shift", "occlusion" } },
 //     "losses": { "c1", "c2", "c3", "lidar_gamma", "sequence_gamma", "max_disparity", "cs_training", "lidar",
@@ -100,6 +101,9 @@ struct ModelSection {
   // crestereo only: I, the iterations per training forward (1/16 and 1/8 run I / coarse_divisor each); the
   // official training uses 10. Gated-RCCB's counts are gated_rccb.iterations.
   int64_t iters = 10;
+  // Both models, training only: recompute each cascade iteration's update block in backward instead of keeping its
+  // activations (ops/checkpoint.hpp): less memory, one more update-block forward per iteration (docs/TRAINING.md).
+  bool recompute_update = false;
 };
 
 // Random augmentation of training samples (the ranges are the official CREStereo ones, docs/CONFIG.md).
@@ -646,6 +650,7 @@ inline nlohmann::json to_json(const RunConfig& cfg) {
     m["crestereo"] = detail::rc_write(cfg.model.crestereo);
     m["iters"] = cfg.model.iters;
   }
+  m["recompute_update"] = cfg.model.recompute_update;
   j["model"] = std::move(m);
   j["data"] = detail::rc_write(cfg.data);
   j["losses"] = detail::rc_write(cfg.losses);
@@ -673,7 +678,7 @@ inline RunConfig run_config_from_json(const nlohmann::json& j, const std::string
   if (j.contains("model")) {
     const nlohmann::json& m = j["model"];
     const RcIn in{where, "model"};
-    detail::rc_check_keys(m, in, {"name", "gated_rccb", "crestereo", "iters"});
+    detail::rc_check_keys(m, in, {"name", "gated_rccb", "crestereo", "iters", "recompute_update"});
     if (m.contains("name")) detail::rc_from(m["name"], RcIn{where, "model.name"}, c.model.name);
     const bool gated = c.model.name == ModelKind::GatedRCCB;
     const char* other = gated ? "crestereo" : "gated_rccb";
@@ -688,6 +693,8 @@ inline RunConfig run_config_from_json(const nlohmann::json& j, const std::string
     if (!gated && m.contains("crestereo"))
       detail::RcReader::rc_read(m["crestereo"], RcIn{where, "model.crestereo"}, c.model.crestereo);
     if (!gated && m.contains("iters")) detail::rc_from(m["iters"], RcIn{where, "model.iters"}, c.model.iters);
+    if (m.contains("recompute_update"))
+      detail::rc_from(m["recompute_update"], RcIn{where, "model.recompute_update"}, c.model.recompute_update);
   }
   if (j.contains("data")) detail::RcReader::rc_read(j["data"], RcIn{where, "data"}, c.data);
   if (j.contains("losses")) detail::RcReader::rc_read(j["losses"], RcIn{where, "losses"}, c.losses);

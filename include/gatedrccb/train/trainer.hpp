@@ -216,6 +216,8 @@ inline TrainResult train_run(RunConfig cfg, const TrainOptions& o) {
     cre = std::make_shared<models::CREStereo<float>>(cfg.model.crestereo, gen);
     model = cre.get();
   }
+  if (grccb) grccb->recompute_update = cfg.model.recompute_update;
+  if (cre) cre->recompute_update = cfg.model.recompute_update;
   model->train();
   const std::vector<Tensor<float>> params = model->parameters();
   auto opt = make_optimizer<float>(cfg.optimizer, params);
