@@ -38,21 +38,6 @@ namespace {
 
 const char* kCases[] = {"forward_256x512_it10", "twopass_384x512_it20", "train_step_128x256_it10"};
 
-double vm_mib(const char* key) {
-  std::ifstream f("/proc/self/status");
-  for (std::string line; std::getline(f, line);)
-    if (line.rfind(key, 0) == 0) return std::atof(line.c_str() + std::strlen(key) + 1) / 1024.0;
-  return -1;
-}
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string x; std::getline(ss, x, ',');)
-    if (!x.empty()) out.push_back(x);
-  return out;
-}
-
 // One case in this process: warm-up, `reps` timed runs, the median; then the profile if asked.
 int run_case(const std::string& name, int threads, int reps, bool profile) {
   gr::set_num_threads(threads);
@@ -90,7 +75,7 @@ int run_case(const std::string& name, int threads, int reps, bool profile) {
     s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
   std::sort(s.begin(), s.end());
-  std::printf("%s %d %.4f %.1f\n", name.c_str(), threads, s[s.size() / 2], vm_mib("VmHWM:"));
+  std::printf("%s %d %.4f %.1f\n", name.c_str(), threads, s[s.size() / 2], bench::vm_mib("VmHWM:"));
   std::fflush(stdout);
   if (profile) {
     gr::profiler::reset();
@@ -120,10 +105,10 @@ int main(int argc, char** argv) {
       return argv[++i];
     };
     if (a == "--case") one = next();
-    else if (a == "--cases") cases = split(next());
+    else if (a == "--cases") cases = bench::split_list(next());
     else if (a == "--threads") {
       threads.clear();
-      for (auto& t : split(next())) threads.push_back(std::atoi(t.c_str()));
+      for (auto& t : bench::split_list(next())) threads.push_back(std::atoi(t.c_str()));
     } else if (a == "--reps") reps = std::max(1, std::atoi(next().c_str()));
     else if (a == "--json") json = next();
     else if (a == "--profile") profile = true;

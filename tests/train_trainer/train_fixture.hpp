@@ -17,7 +17,7 @@
 #include <gatedrccb/io/atomic_file.hpp>
 #include <gatedrccb/train/run_config_presets.hpp>
 
-#include "tiny_gated_rccb.hpp"
+#include "../common/tiny_gated_rccb.hpp"
 
 namespace traintest {
 
@@ -31,14 +31,11 @@ inline std::string tmp(const std::string& name) {
   return p.string();
 }
 
-// `frames` simulated frames (all in split train: indices 0..7 go to train) at scale 0.1; written once per process
-// (the first call's count holds).
-inline const std::string& dataset(int64_t frames) {
-  static std::string root;
-  if (!root.empty()) return root;
-  root = tmp("data");
+// `frames` frames simulated at `scale` (seed 3) written to `root` in this project's layout, with calib.json and the
+// splits (frames 0..7 in train); bench/bench_train.cpp writes its data with it too.
+inline void write_dataset(const std::string& root, int64_t frames, double scale) {
   gr::imaging::SimConfig cfg;
-  cfg.scale = 0.1;
+  cfg.scale = scale;
   gr::data::prepare_root(root, false);
   gr::io::save_calibration(root + "/calib.json", gr::data::rig_calibration(gr::imaging::Rig::make(cfg.scale), cfg));
   std::vector<std::pair<uint64_t, bool>> done;
@@ -47,6 +44,15 @@ inline const std::string& dataset(int64_t frames) {
     done.emplace_back(uint64_t(i), false);
   }
   gr::data::write_splits(root, done);
+}
+
+// `frames` simulated frames at scale 0.1 in this process's scratch directory; written once per process (the first
+// call's count holds).
+inline const std::string& dataset(int64_t frames) {
+  static std::string root;
+  if (!root.empty()) return root;
+  root = tmp("data");
+  write_dataset(root, frames, 0.1);
   return root;
 }
 
