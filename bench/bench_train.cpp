@@ -8,7 +8,8 @@
 //                      constant schedule, the gradient norm, train.csv, the progress callback;
 //   gated-cpu-trainer, gated-paper-trainer  the `cpu` and `paper` presets as `gatedrccb config` writes them (their
 //                      crops, batch, grad_accum, cs_training alternation), through train_run;
-//   <case>-recompute   the same with model.recompute_update (the update block recomputed in backward).
+//   <case>-recompute   the same with model.recompute_update (the update block recomputed in backward);
+//   <case>-views4      a Gated-RCCB case predicting the four cameras in each multi-modal step (losses.views).
 // --grad-accum N replaces the presets' grad_accum_steps (the paper preset's 4 micro-batches take ~9 min a step at
 // 1 thread; its step time scales with the count).
 // Data: `frames` frames simulated at --scale (default 0.25: gated 320×180, RCCB 960×540) into a temporary folder.
@@ -84,9 +85,15 @@ double median(std::vector<double> v) {
 
 int run_case(const std::string& full, int threads, int64_t steps, const std::string& data, int64_t accum) {
   gr::set_num_threads(threads);
-  const std::string suffix = "-recompute";
-  const bool recompute = full.size() > suffix.size() && full.compare(full.size() - suffix.size(), suffix.size(), suffix) == 0;
-  const std::string name = recompute ? full.substr(0, full.size() - suffix.size()) : full;
+  std::string name = full;
+  auto strip = [&name](const std::string& suffix) {
+    const bool has =
+        name.size() > suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0;
+    if (has) name.resize(name.size() - suffix.size());
+    return has;
+  };
+  const bool views4 = strip("-views4");
+  const bool recompute = strip("-recompute");
   std::vector<double> s;
   using clk = std::chrono::steady_clock;
   if (name == "crestereo-bare") {
@@ -115,6 +122,9 @@ int run_case(const std::string& full, int threads, int64_t steps, const std::str
       c.intervals = {0, 0, 0};
       c.data.split = "all";
       if (accum > 0) c.optimizer.grad_accum_steps = accum;
+      if (views4)
+        c.losses.views = {gr::models::Camera::GatedLeft, gr::models::Camera::GatedRight, gr::models::Camera::RccbLeft,
+                          gr::models::Camera::RccbRight};
     } else {
       std::fprintf(stderr, "bench_train: unknown case '%s'\n", name.c_str());
       return 2;

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include <gatedrccb/core/tensor.hpp>
+#include <gatedrccb/data/plain_stereo.hpp>
 #include <gatedrccb/io/atomic_file.hpp>
 #include <gatedrccb/io/image.hpp>
 #include <gatedrccb/io/npy.hpp>
@@ -49,22 +50,9 @@ inline EvalSize parse_size(const std::string& s) {
   return e;
 }
 
-// "dir/name.ext" -> "name"; only the last extension goes ("a.b.png" -> "a.b"); a name that is all extension stays.
-inline std::string file_stem(const std::string& path) {
-  const size_t slash = path.find_last_of('/');
-  const std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
-  const size_t dot = name.find_last_of('.');
-  return dot == std::string::npos || dot == 0 ? name : name.substr(0, dot);
-}
-
-inline std::string lower_extension(const std::string& path) {
-  const std::string stem = file_stem(path);
-  const size_t slash = path.find_last_of('/');
-  const std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
-  std::string ext = name.substr(stem.size());
-  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
-  return ext;
-}
+// "dir/name.ext" -> "name" and its lower-cased ".ext" (data/plain_stereo.hpp's, one rule for both commands).
+using gr::data::detail::file_stem;
+using gr::data::detail::lower_extension;
 
 struct InferPair {
   std::string left, right;

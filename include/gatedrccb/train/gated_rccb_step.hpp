@@ -1,11 +1,15 @@
 #pragma once
 // The loss of one Gated-RCCB training micro-batch (docs/TRAINING.md, "What one step predicts"):
-//   gated_rccb_loss(model, batch, run, gating, multimodal) -> StepLoss {total, terms}
-// L = c1·L_reproj + c2·L_recon + c3·L_lidar (docs/NETWORK.md, "Losses in the library") for the configured target
-// camera t (gated-left, gated-right, rccb-left or rccb-right: the one view a forward predicts). Notation: the
-// target image grid is t's own images (the gated crop for gated cameras, resolution_ratio = r × it for RCCB ones),
-// the target grid is the network's output, st × the target image grid (st = s = 3 for a gated target with
-// full_resolution, else 1); z_t is the predicted depth brought to the target image grid by an st×st area mean (as
+//   gated_rccb_loss(model, batch, run, gating, views, unimodal) -> StepLoss {total, terms}
+//   gated_rccb_loss(model, batch, run, gating, multimodal): a multi-modal step's views (step_views: losses.views,
+//     or the model's target), or a uni-modal step of the target
+// L = c1·L_reproj + c2·L_recon + c3·L_lidar (docs/NETWORK.md, "Losses in the library"). Each view t of `views` is one
+// forward, GatedRCCBStereo::forward(inputs, unimodal, t), and gets the terms below; each term is the mean over the
+// views it applies to, and every ordered pair of predicted views that are partners (a rectified pair, or the two
+// modalities on one side) adds losses::depth_consistency_loss to L_reproj (L_reproj = within + across +
+// consistency). Notation: t's image grid is its own images (the gated crop for gated cameras, resolution_ratio =
+// r × it for RCCB ones), its target grid the network's output, st × the image grid (st = s = 3 for a gated camera
+// with full_resolution, else 1); z_t is the predicted depth brought to the image grid by an st×st area mean (as
 // inference does); T_gl_x is camera x's pose in gated-left (identity, T_gl_gr, T_gl_cl, T_gl_cr) and
 // T_t_x = T_gl_t⁻¹·T_gl_x; K_x the sample's intrinsics of x (the right camera's, or the left one's when a layout
 // gives one K per pair). Every term reads TrainBatch::clean (un-jittered) images; the network reads TrainBatch::input.
@@ -17,8 +21,9 @@
 //             gated-left; then every LiDAR pixel is nearest-upsampled to the r·st × r·st target pixels it covers,
 //             masked by its validity (where it landed) and the crop's padding;
 //   L_recon   reconstruction_loss(albedo, ambient, z_t, t's measured slices, t's short passive capture, the
-//             dataset's GatingConfig, crop mask) on the gated grid, for gated targets with the albedo head and
-//             c2 > 0 (an RCCB target's depth is not on a gated grid: check_trainable refuses c2 > 0 there);
+//             dataset's GatingConfig, crop mask) on the gated grid, for gated views with the albedo head and
+//             c2 > 0 (an RCCB view's depth is not on a gated grid; check_trainable refuses c2 > 0 without a gated
+//             view);
 //   L_reproj  within t's pair (where the modality reads it): the other camera's images warped into t with z_t and
 //             T_o_t (the 3 slices for a gated pair, the R, C, B channels for the RCCB pair); across (cross-spectral
 //             modalities): the other modality's camera on t's side, one channel each (the RCCB clear channel and
@@ -26,13 +31,12 @@
 //             with the network's refined pose for left targets, X̃ = X·exp(ξ) of the last CSM (X = T_t_o, the CSM's
 //             convention, so the photometric term trains the PoseNet; ξ = 0 in a uni-modal step or without pose
 //             refinement), the nominal T_t_o for right targets (the network's ξ acts in the mirrored frame there).
-//             The depth consistency term needs a second predicted view and is not computed.
 //
 // cs_training: the uni-modal step of the paper's cross-spectral training runs the network with the CSM and PCW off,
-// GatedRCCBStereo::forward(inputs, /*unimodal=*/true): the target pair alone, no features of the other modality. The
-// CSM's parameters get no gradient in such a step (the optimizer skips them: gradients are reset to none before each
-// step). Only stereo-rccb-gated has a uni-modal form (rccb-gated has no target pair; the other modalities are
-// uni-modal): unimodal_supported() says so.
+// GatedRCCBStereo::forward(inputs, /*unimodal=*/true, camera): one pair alone, no features of the other modality;
+// unimodal_view alternates the modality. The CSM's parameters get no gradient in such a step (the optimizer skips
+// them: gradients are reset to none before each step). Only stereo-rccb-gated has a uni-modal form (rccb-gated has
+// no target pair; the other modalities are uni-modal): unimodal_supported() says so.
 #include <cmath>
 #include <memory>
 #include <string>
@@ -74,7 +78,6 @@ inline bool unimodal_supported(const models::GatedRCCBConfig& c) {
   return c.modality == models::Modality::StereoRccbGated;
 }
 
-// What the trainer cannot train, as a gatedrccb::Error naming the key (called once before a run starts).
 // The cameras a multi-modal step predicts: losses.views, or the model's target alone.
 inline std::vector<models::Camera> step_views(const RunConfig& run) {
   return run.losses.views.empty() ? std::vector<models::Camera>{run.model.gated_rccb.target} : run.losses.views;
@@ -93,11 +96,6 @@ inline void check_trainable(const RunConfig& run) {
   check(run.losses.c2 == 0 || mc.albedo_head, "train", "losses.c2 = ", run.losses.c2,
         " needs the albedo head (model.gated_rccb.albedo_head = true) or losses.c2 = 0");
 }
-
-// The camera the k-th uni-modal step predicts (k = 0, 1, ... over the odd steps of cs_training): the target's
-// modality alone for even k, the other modality alone (the camera on the target's side) for odd k, so that each
-// modality is trained alone in turn (the paper's cross-spectral training).
-inline models::Camera unimodal_view(const models::GatedRCCBConfig& mc, int64_t k);
 
 namespace detail {
 
@@ -223,6 +221,13 @@ inline TargetLidar lidar_in_target(const data::Sample<float>& c, const Tensor<fl
 
 }  // namespace detail
 
+// The camera the k-th uni-modal step predicts (k = 0, 1, ... over the odd steps of cs_training): the target's
+// modality alone for even k, the other modality alone (the camera on the target's side) for odd k, so that each
+// modality is trained alone in turn (the paper's cross-spectral training).
+inline models::Camera unimodal_view(const models::GatedRCCBConfig& mc, int64_t k) {
+  return k % 2 == 0 ? mc.target : detail::cross_partner(mc.target);
+}
+
 namespace detail {
 
 // One predicted view's terms (scalars; zero where a term does not apply) and what the consistency term needs.
@@ -312,10 +317,6 @@ inline Tensor<float> mean_of(const std::vector<Tensor<float>>& xs) {
 }
 
 }  // namespace detail
-
-inline models::Camera unimodal_view(const models::GatedRCCBConfig& mc, int64_t k) {
-  return k % 2 == 0 ? mc.target : detail::cross_partner(mc.target);
-}
 
 // The loss of one micro-batch predicting `views` (one forward each; unimodal: the CSM and PCW off). Each term is
 // the mean over the views it applies to; pairs of predicted views that are partners (a rectified pair, or one side
