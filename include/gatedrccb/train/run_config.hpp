@@ -127,10 +127,11 @@ struct DataConfig {
 
 struct LossConfig {
   // L = c1·L_reproj + c2·L_recon + c3·L_lidar (docs/NETWORK.md, "Losses"); for crestereo c3 weighs its L1
-  // sequence loss and c1 = c2 = 0.
+  // sequence loss and c1 = c2 = 0. c3 = 0.1: the best of 1, 0.1 and 0.01 in a measured comparison
+  // (docs/TRAINING.md, "Loss weights").
   double c1 = 1.0;
   double c2 = 1.0;
-  double c3 = 1.0;
+  double c3 = 0.1;
   double lidar_gamma = 0.9;       // γ of L_lidar's weights γ^(n−i) (gated-rccb)
   double sequence_gamma = 0.8;    // γ of CREStereo's sequence loss (crestereo)
   double max_disparity = 256.0;   // crestereo: ground truth valid where 0 < d < max_disparity (crop pixels)
