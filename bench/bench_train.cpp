@@ -18,7 +18,7 @@
 // start); the bare case times each step the same way. Peak RSS: VmHWM of the process at the end.
 //   bench_train [--cases a,b] [--threads 1,2] [--steps N] [--scale S] [--grad-accum N] [--json F]
 // Without --case the program re-runs itself once per case and thread count and prints one line per run:
-//   case threads median_step_s steps peak_rss_MiB
+//   case threads median_step_s steps peak_rss_MiB median_multimodal_s median_unimodal_s
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -95,6 +95,7 @@ int run_case(const std::string& full, int threads, int64_t steps, const std::str
   const bool views4 = strip("-views4");
   const bool recompute = strip("-recompute");
   std::vector<double> s;
+  std::vector<bool> uni;  // per step: a uni-modal step of cs_training (Gated-RCCB)
   using clk = std::chrono::steady_clock;
   if (name == "crestereo-bare") {
     const tr::RunConfig c = crestereo_config(steps);
@@ -137,17 +138,24 @@ int run_case(const std::string& full, int threads, int64_t steps, const std::str
     o.handle_signals = false;
     o.on_log = [](const std::string&) {};
     auto last = clk::now();
-    o.on_step = [&](const tr::StepRecord&) {
+    o.on_step = [&](const tr::StepRecord& r) {
       const auto now = clk::now();
       s.push_back(std::chrono::duration<double>(now - last).count());
+      uni.push_back(r.unimodal);
       last = now;
     };
     tr::train_run(c, o);
     fs::remove_all(o.out);
   }
-  // The first step pays the start (allocator, loader, first batch): the median is over the others.
-  const std::vector<double> rest(s.size() > 1 ? s.begin() + 1 : s.begin(), s.end());
-  std::printf("%s %d %.4f %zu %.1f\n", full.c_str(), threads, median(rest), rest.size(), bench::vm_mib("VmHWM:"));
+  // The first step pays the start (allocator, loader, first batch): the medians are over the others, all of them
+  // and, where cs_training alternates, the multi-modal and the uni-modal ones apart (0: none of that kind).
+  std::vector<double> rest, multi_s, uni_s;
+  for (size_t i = 1; i < s.size(); ++i) {
+    rest.push_back(s[i]);
+    (i < uni.size() && uni[i] ? uni_s : multi_s).push_back(s[i]);
+  }
+  std::printf("%s %d %.4f %zu %.1f %.4f %.4f\n", full.c_str(), threads, median(rest), rest.size(),
+              bench::vm_mib("VmHWM:"), median(multi_s), median(uni_s));
   std::fflush(stdout);
   return 0;
 }
@@ -189,7 +197,7 @@ int main(int argc, char** argv) {
   if (!one.empty()) return run_case(one, threads.empty() ? 1 : threads[0], steps, data, accum);
 
   std::printf("== training steps (one process per case; median step after the first of %lld) ==\n"
-              "case threads median_step_s steps peak_rss_MiB\n",
+              "case threads median_step_s steps peak_rss_MiB median_multimodal_s median_unimodal_s\n",
               static_cast<long long>(steps));
   std::fflush(stdout);
   std::string rows;
@@ -209,12 +217,14 @@ int main(int argc, char** argv) {
       if (rc == 0) {
         char n[128];
         int th = 0;
-        double med = 0, rss = 0;
+        double med = 0, rss = 0, mm = 0, mu = 0;
         size_t cnt = 0;
-        if (std::sscanf(line.c_str(), "%127s %d %lf %zu %lf", n, &th, &med, &cnt, &rss) == 5)
+        if (std::sscanf(line.c_str(), "%127s %d %lf %zu %lf %lf %lf", n, &th, &med, &cnt, &rss, &mm, &mu) == 7)
           rows += std::string(rows.empty() ? "" : ",\n") + "  {\"case\": \"" + n + "\", \"threads\": " +
                   std::to_string(th) + ", \"median_step_s\": " + std::to_string(med) + ", \"steps\": " +
-                  std::to_string(cnt) + ", \"peak_rss_MiB\": " + std::to_string(rss) + "}";
+                  std::to_string(cnt) + ", \"peak_rss_MiB\": " + std::to_string(rss) +
+                  ", \"median_multimodal_s\": " + std::to_string(mm) + ", \"median_unimodal_s\": " +
+                  std::to_string(mu) + "}";
       }
     }
   if (!json.empty()) {
