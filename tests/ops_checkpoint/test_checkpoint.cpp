@@ -3,7 +3,8 @@
 //   - central differences in double for the inputs and the weights (tests/common/gradcheck.hpp);
 //   - the node saves only its inputs: the block's intermediate tensors are freed after the forward;
 //   - weights-only: an input without grad still gives the weights their gradient; no grad mode: fn only;
-//   - fn returning nothing is a gatedrccb::Error naming checkpoint.
+//   - fn returning nothing is a gatedrccb::Error naming checkpoint; so is a backward after an input or a weight was
+//     written in place (the recomputation would read other values).
 #include <doctest/doctest.h>
 
 #include <memory>
@@ -107,5 +108,22 @@ TEST_CASE("checkpoint: weights only, no grad mode, and errors") {
     FAIL("no error");
   } catch (const gr::Error& e) {
     CHECK(std::string(e.what()).find("checkpoint") != std::string::npos);
+  }
+}
+
+TEST_CASE("checkpoint: backward refuses an input or a weight written in place after the forward") {
+  for (int which = 0; which < 2; ++which) {
+    TD h = gradcheck::uniform({2, 3}, 9, -1, 1), w = gradcheck::uniform({3, 3}, 10, -0.5, 0.5);
+    h.requires_grad_(), w.requires_grad_();
+    auto out = gr::checkpoint<double>(block(w), {h}, {w});
+    TD& written = which == 0 ? h : w;
+    written.data()[0] += 1.0;  // an in-place write as the library's writers do it: through data(), then one bump
+    written.bump_version();
+    try {
+      gr::sum(out[0]).backward();
+      FAIL("no error");
+    } catch (const gr::Error& e) {
+      CHECK(std::string(e.what()).find("checkpoint") != std::string::npos);
+    }
   }
 }

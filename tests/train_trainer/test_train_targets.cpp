@@ -180,6 +180,7 @@ TEST_CASE("check_trainable: an RCCB target with the gated reconstruction on is r
   c.losses.views = {md::Camera::RccbLeft, md::Camera::GatedLeft};  // a gated view makes the reconstruction possible
   CHECK(error_of([&] { tr::check_trainable(c); }).empty());
   c.losses.views = {md::Camera::RccbLeft};
+  CHECK(contains(error_of([&] { tr::check_trainable(c); }), "gated view"));  // RCCB views only: refused again
   c.losses.c2 = 0;
   CHECK(error_of([&] { tr::check_trainable(c); }).empty());
 }

@@ -15,7 +15,7 @@
 // gradients equal those of the plain graph up to the order in which they are summed into a parameter's .grad (the
 // recomputed graph's backward runs when the outer backward reaches the node), deterministic for any thread count.
 // Errors: gatedrccb::Error "checkpoint: ..." (fn returned no outputs, or a different count or shapes the second
-// time).
+// time); backward throws, naming checkpoint, when an input or a parameter was written in place after the forward.
 #include <functional>
 #include <vector>
 
@@ -50,11 +50,9 @@ std::vector<Tensor<T>> checkpoint(const CheckpointFn<T>& fn, const std::vector<T
   const char* op = "checkpoint";
   std::vector<Tensor<T>> all = inputs;
   all.insert(all.end(), params.begin(), params.end());
-  bool record = is_grad_enabled();
   bool any = false;
   for (const auto& t : all) any = any || (t.defined() && t.requires_grad());
-  record = record && any;
-  if (!record) return fn(inputs);
+  if (!is_grad_enabled() || !any) return fn(inputs);
   std::vector<Tensor<T>> outs;
   {
     NoGradGuard no_grad;
@@ -104,6 +102,9 @@ std::vector<Tensor<T>> checkpoint(const CheckpointFn<T>& fn, const std::vector<T
           if (xs[i].defined() && needs[i] && xs[i].requires_grad()) grads[i] = xs[i].grad();
         return grads;
       });
+  // fn reruns on the inputs and parameters as they are at backward: one written in place meanwhile (an optimizer
+  // step, a running statistic) would give other values, so backward checks their versions as every op's does.
+  for (const auto& t : all) autograd::save_versions<T>(outs[0], {t});
   return outs;
 }
 
